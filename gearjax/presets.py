@@ -1,68 +1,128 @@
-"""Named geometry presets (a registry by name).
+"""The one preset registry: name -> `Preset` (stages' geometry, GMS conventions, rig, doc).
 
-- `bgu_spur_17_38`: the spur case of the group's public model (reference outputs in
-  shared/reference/bgu-spur, README there): m 3 mm, 17:38, W 15 mm, 20 deg, steel
-  E 210 GPa, nu 0.3, rho 7840, bore radius 10 mm, parabolic tip relief 1 mm x 1 mm.
-- `ross_62_62`: m 2 mm, 62:62, W 20 mm, bore diameter 35 mm, E 206 GPa, nu 0.3,
-  rho 7810, no relief.
+Every command and API entry accepts every preset. A single-stage preset has one stage
+(13 DOF); `phm09_helical` has two (25 DOF). Geometry-level entries (`info`, `gms`,
+`errors`) act on one stage (`stage=0` by default); geometry overrides apply to it.
+
+Presets:
 - `khk` (default): the paper's KHK pair. The paper's Table 2 is missing from our copy;
-  this is a RECONSTRUCTION: normal module 2 mm, 20:40 teeth, helix angle 21.5 deg,
-  face width 20 mm, 20 deg normal pressure angle, steel. It gives the paper's stated
-  total contact ratio of about 2.65 (Sec. 2.5).
+  this is a RECONSTRUCTION: normal module 2 mm, 20:40 teeth, helix angle 21.5 deg, face
+  width 20 mm, 20 deg normal pressure angle, steel. It gives the paper's stated total
+  contact ratio of about 2.65 (Sec. 2.5). Rig of the group's public spur model.
+- `bgu_spur_17_38`: the spur case of the group's public model (reference outputs in
+  `tests/data/bgu-spur`, README there): m 3 mm, 17:38, W 15 mm, 20 deg, E 210 GPa,
+  nu 0.3, rho 7840, bore radius 10 mm, parabolic tip relief 1 mm x 1 mm, with the
+  reference's GMS conventions (contact radius linear in time, constant pressure angle)
+  and its rig: bearings 1.9e8 N/m, tilting stiffness 1e8 N m/rad, shafts radius 10 mm,
+  lengths 200 and 600 mm, brake 4.5e-3 kg m^2, modal zeta 0.05.
+- `ross_62_62`: m 2 mm, 62:62, W 20 mm, bore diameter 35 mm, E 206 GPa, nu 0.3,
+  rho 7810, no relief (the ROSS rotordynamics library's gear pair).
+- `phm09_helical`: two-stage helical train with the PHM09 gearbox's teeth (16:48, then
+  24:40). ASSUMED (the data challenge does not publish them; overridable): normal module
+  2 mm, helix angle 20 deg, face width 20 mm, 20 deg pressure angle, steel, bore radius
+  10 mm, intermediate shaft 100 mm, the rig values of the group's model.
 """
 from __future__ import annotations
 
-from .geometry import GearPairConfig
+import dataclasses
+from typing import Optional
 
-__all__ = ["PRESETS", "PRESET_GMS", "get_preset", "gms_options_for", "DEFAULT_PRESET"]
+from .mesh.geometry import GearPairConfig
+from .mesh.stiffness import GMSOptions
+
+__all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "preset", "get_preset", "get_train", "gms_options_for",
+           "preset_names"]
 
 DEFAULT_PRESET = "khk"
 
-PRESETS: dict[str, dict] = {
-    "bgu_spur_17_38": dict(module_mm=3.0, teeth_pinion=17, teeth_gear=38, face_width_mm=15.0,
-                           pressure_angle_deg=20.0, helix_angle_deg=0.0, bore_radius_mm=10.0,
-                           tip_relief=True, tip_relief_length_mm=1.0, tip_relief_depth_um=1000.0,
-                           tip_relief_convention="bgu",
-                           youngs_modulus_gpa=210.0, poisson_ratio=0.3, density_kg_m3=7840.0,
-                           inertia_formula="bgu"),
-    "ross_62_62": dict(module_mm=2.0, teeth_pinion=62, teeth_gear=62, face_width_mm=20.0,
-                       pressure_angle_deg=20.0, helix_angle_deg=0.0, bore_radius_mm=17.5,
-                       tip_relief=False, youngs_modulus_gpa=206.0, poisson_ratio=0.3,
-                       density_kg_m3=7810.0),
-    "khk": dict(module_mm=2.0, teeth_pinion=20, teeth_gear=40, face_width_mm=20.0,
-                pressure_angle_deg=20.0, helix_angle_deg=21.5, bore_radius_mm=10.0,
-                tip_relief=False, youngs_modulus_gpa=210.0, poisson_ratio=0.3,
-                density_kg_m3=7840.0),
-}
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """A named train: geometry fields per stage, GMS option fields, rig fields, a doc line."""
+
+    name: str
+    doc: str
+    stages: tuple
+    gms: tuple = ()          # (field, value) pairs of GMSOptions, shared by the stages
+    rig: tuple = ()          # (field, value) pairs of RigConfig
+
+    @property
+    def n_stages(self) -> int:
+        return len(self.stages)
 
 
-# GMS conventions per preset. `bgu_spur_17_38` reproduces the group's public model: its
-# contact position runs linearly in time on each wheel ("reference" path) and its force
-# components use the constant pressure angle. Every other preset uses the physical
-# defaults (uniform motion along the line of action, local load angle).
-PRESET_GMS: dict[str, dict] = {
-    "bgu_spur_17_38": dict(path="reference", load_angle="pressure"),
-}
+_BGU_SPUR = dict(module_mm=3.0, teeth_pinion=17, teeth_gear=38, face_width_mm=15.0,
+                 pressure_angle_deg=20.0, helix_angle_deg=0.0, bore_radius_mm=10.0,
+                 tip_relief=True, tip_relief_length_mm=1.0, tip_relief_depth_um=1000.0,
+                 tip_relief_convention="bgu", youngs_modulus_gpa=210.0, poisson_ratio=0.3,
+                 density_kg_m3=7840.0, inertia_formula="bgu")
+_ROSS = dict(module_mm=2.0, teeth_pinion=62, teeth_gear=62, face_width_mm=20.0,
+             pressure_angle_deg=20.0, helix_angle_deg=0.0, bore_radius_mm=17.5,
+             tip_relief=False, youngs_modulus_gpa=206.0, poisson_ratio=0.3, density_kg_m3=7810.0)
+_KHK = dict(module_mm=2.0, teeth_pinion=20, teeth_gear=40, face_width_mm=20.0,
+            pressure_angle_deg=20.0, helix_angle_deg=21.5, bore_radius_mm=10.0,
+            tip_relief=False, youngs_modulus_gpa=210.0, poisson_ratio=0.3, density_kg_m3=7840.0)
+_PHM1 = dict(module_mm=2.0, teeth_pinion=16, teeth_gear=48, face_width_mm=20.0,
+             pressure_angle_deg=20.0, helix_angle_deg=20.0, bore_radius_mm=10.0)
+_PHM2 = dict(module_mm=2.0, teeth_pinion=24, teeth_gear=40, face_width_mm=20.0,
+             pressure_angle_deg=20.0, helix_angle_deg=20.0, bore_radius_mm=10.0)
+
+PRESETS: dict[str, Preset] = {p.name: p for p in (
+    Preset("khk", "the paper's KHK helical pair (reconstructed): m_n 2 mm, 20:40, helix 21.5 deg, W 20 mm",
+           (tuple(_KHK.items()),)),
+    Preset("bgu_spur_17_38", "the group's public spur model: m 3 mm, 17:38, W 15 mm, tip relief, its conventions",
+           (tuple(_BGU_SPUR.items()),), gms=(("path", "reference"), ("load_angle", "pressure"))),
+    Preset("ross_62_62", "the ROSS rotordynamics pair: m 2 mm, 62:62, W 20 mm, bore 35 mm",
+           (tuple(_ROSS.items()),)),
+    Preset("phm09_helical", "two-stage train with the PHM09 gearbox's teeth (16:48, 24:40), assumed dimensions",
+           (tuple(_PHM1.items()), tuple(_PHM2.items()))),
+)}
 
 
-def gms_options_for(name: str, **overrides):
-    """The preset's default `GMSOptions`, with overrides (None = keep)."""
-    from .stiffness import GMSOptions
-
-    if name not in PRESETS:
-        raise ValueError(f"preset = {name!r} is unknown; valid presets: {', '.join(sorted(PRESETS))}")
-    kw = dict(PRESET_GMS.get(name, {}))
-    kw.update({k: v for k, v in overrides.items() if v is not None})
-    return GMSOptions(**kw)
+def preset_names() -> tuple:
+    return tuple(sorted(PRESETS))
 
 
-def get_preset(name: str, **overrides) -> GearPairConfig:
-    """The preset's `GearPairConfig`, with field overrides applied (validated)."""
-    if name not in PRESETS:
-        raise ValueError(f"preset = {name!r} is unknown; valid presets: {', '.join(sorted(PRESETS))}")
-    kw = dict(PRESETS[name])
+def preset(name: str) -> Preset:
+    """The registered preset (ValueError naming the valid ones otherwise)."""
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ValueError(f"preset = {name!r} is unknown; valid presets: {', '.join(preset_names())}")
+    return PRESETS[name]
+
+
+def _stage_index(p: Preset, stage: int) -> int:
+    if not (isinstance(stage, int) and 0 <= stage < p.n_stages):
+        raise ValueError(f"stage = {stage!r} is outside its valid range [0, {p.n_stages - 1}] "
+                         f"(preset {p.name} has {p.n_stages} stage(s))")
+    return stage
+
+
+def get_preset(name: str, stage: int = 0, **overrides) -> GearPairConfig:
+    """Geometry config of one stage of the preset, with field overrides (None = keep)."""
+    p = preset(name)
+    kw = dict(p.stages[_stage_index(p, stage)])
     kw.update({k: v for k, v in overrides.items() if v is not None})
     unknown = set(kw) - set(GearPairConfig.__dataclass_fields__)
     if unknown:
         raise ValueError(f"unknown geometry field(s): {', '.join(sorted(unknown))}")
     return GearPairConfig(**kw)
+
+
+def gms_options_for(name: str, **overrides) -> GMSOptions:
+    """The preset's default `GMSOptions`, with overrides (None = keep)."""
+    kw = dict(preset(name).gms)
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    return GMSOptions(**kw)
+
+
+def get_train(name: str, rig=None, stage: int = 0, gms: Optional[GMSOptions] = None, **geometry_overrides):
+    """The preset's `TrainConfig`; geometry overrides apply to `stage` (default the first)."""
+    from .dynamics.train import RigConfig, Stage, TrainConfig
+
+    p = preset(name)
+    _stage_index(p, stage)
+    opts = gms_options_for(name) if gms is None else gms
+    stages = tuple(Stage(get_preset(name, j, **(geometry_overrides if j == stage else {})), opts)
+                   for j in range(p.n_stages))
+    rig = RigConfig(**dict(p.rig)) if rig is None else rig
+    return TrainConfig(stages=stages, rig=rig)

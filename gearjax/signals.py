@@ -29,6 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import interpolate, signal
 
+from ._interp import rfft_power_weights
+
 __all__ = [
     "rms", "rms_jnp", "welch_psd", "tach_edges", "AngularSignal",
     "angular_resample", "order_spectrum", "order_amplitudes_jnp",
@@ -106,14 +108,8 @@ def rms(x, fs=None, band=None, *, method: str = "fft", filter_order: int = 4,
 
 def _band_rms_fft(a: np.ndarray, fs: float, lo: float, hi: float) -> float:
     n = a.size
-    X = np.fft.rfft(a)
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    w = np.full(f.size, 2.0)          # single-sided weights (Parseval)
-    w[0] = 1.0
-    if n % 2 == 0:
-        w[-1] = 1.0
-    m = (f >= lo) & (f <= hi)
-    return float(np.sqrt(np.sum(w[m] * np.abs(X[m]) ** 2)) / n)
+    w = rfft_power_weights(n, fs, (lo, hi))
+    return float(np.sqrt(np.sum(w * np.abs(np.fft.rfft(a)) ** 2)) / n)
 
 
 def _band_rms_butter(a: np.ndarray, fs: float, lo: float, hi: float, order: int) -> float:
@@ -145,12 +141,7 @@ def rms_jnp(x, fs=None, band=None, *, axis: int = -1, remove_mean: bool = True):
     fs = _positive(fs, "fs")
     lo, hi = _check_band(band, fs)
     n = x.shape[axis]
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    w = np.full(f.size, 2.0)
-    w[0] = 1.0
-    if n % 2 == 0:
-        w[-1] = 1.0
-    w = np.where((f >= lo) & (f <= hi), w, 0.0)
+    w = rfft_power_weights(n, fs, (lo, hi))
     P = jnp.abs(jnp.fft.rfft(x, axis=axis)) ** 2
     P = jnp.moveaxis(P, axis, -1)
     return jnp.sqrt(jnp.sum(P * w, axis=-1)) / n

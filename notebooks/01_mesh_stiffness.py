@@ -37,9 +37,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import gearjax  # noqa: F401  (enables float64)
-from gearjax.excitation import paper_slices, table_for
+from gearjax.mesh.excitation import paper_slices, table_for
 from gearjax.presets import get_preset
-from gearjax.stiffness import GMSOptions, mesh_stiffness, n_slices_for, single_pair_stiffness
+from gearjax.mesh.stiffness import GMSOptions, mesh_stiffness, n_slices_for, single_pair_stiffness
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

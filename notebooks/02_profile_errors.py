@@ -32,10 +32,10 @@ import numpy as np
 import pandas as pd
 
 import gearjax  # noqa: F401
-from gearjax.errors import ProfileErrorSpec, draw_profile_errors, ideal_profile_errors
-from gearjax.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
+from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors, ideal_profile_errors
+from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
 from gearjax.presets import get_preset
-from gearjax.tolerances import profile_tolerances
+from gearjax.mesh.tolerances import profile_tolerances
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

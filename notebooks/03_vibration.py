@@ -33,11 +33,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import gearjax  # noqa: F401
-from gearjax.errors import ProfileErrorSpec
-from gearjax.model import modal_basis
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.dynamics.assembly import modal_basis
 from gearjax.signals import welch_psd
-from gearjax.simulate import SimResult, Simulator
-from gearjax.trains import get_train
+from gearjax.dynamics.simulate import SimResult, Simulator
+from gearjax.presets import get_train
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

@@ -34,9 +34,9 @@ import numpy as np
 import pandas as pd
 
 import gearjax  # noqa: F401
-from gearjax.errors import ProfileErrorSpec
-from gearjax.simulate import Simulator
-from gearjax.trains import get_train
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.dynamics.simulate import Simulator
+from gearjax.presets import get_train
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

@@ -41,10 +41,10 @@ import numpy as np
 
 import gearjax  # noqa: F401
 from gearjax import signals as S
-from gearjax.errors import ProfileErrorSpec
-from gearjax.plots_signals import plot_order_spectrum
-from gearjax.simulate import Simulator
-from gearjax.trains import get_train
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.plots.signals import plot_order_spectrum
+from gearjax.dynamics.simulate import Simulator
+from gearjax.presets import get_train
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

@@ -40,7 +40,7 @@ import pandas as pd
 
 import gearjax
 from gearjax.calibrate import CalibrationConfig, calibrate
-from gearjax.plots_signals import plot_rms_vs_speed
+from gearjax.plots.signals import plot_rms_vs_speed
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")

@@ -15,8 +15,8 @@ import time
 import jax
 
 import gearjax  # noqa: F401  (float64)
-from gearjax.errors import ProfileErrorSpec, draw_profile_errors
-from gearjax.excitation import build_excitation, draw_excitations, force_over_hunting_period, quadrature_for, table_for
+from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors
+from gearjax.mesh.excitation import build_excitation, draw_excitations, force_over_hunting_period, quadrature_for, table_for
 from gearjax.presets import get_preset, gms_options_for
 
 

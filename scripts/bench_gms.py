@@ -17,7 +17,7 @@ import jax.numpy as jnp  # noqa: E402
 import gearjax  # noqa: E402,F401
 from _bench import report, timed  # noqa: E402
 from gearjax.presets import get_preset  # noqa: E402
-from gearjax.stiffness import GMSOptions, mesh_stiffness, n_slices_for, stiffness_table  # noqa: E402
+from gearjax.mesh.stiffness import GMSOptions, mesh_stiffness, n_slices_for, stiffness_table  # noqa: E402
 
 
 def main(argv=None):

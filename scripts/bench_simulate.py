@@ -18,9 +18,9 @@ import jax.numpy as jnp  # noqa: E402
 
 import gearjax  # noqa: E402,F401
 from _bench import report, timed  # noqa: E402
-from gearjax.errors import ProfileErrorSpec  # noqa: E402
-from gearjax.simulate import Simulator  # noqa: E402
-from gearjax.trains import get_train  # noqa: E402
+from gearjax.mesh.deviations import ProfileErrorSpec  # noqa: E402
+from gearjax.dynamics.simulate import Simulator  # noqa: E402
+from gearjax.presets import get_train  # noqa: E402
 
 REF_S_PER_SIM_S = 72.0 / 1.9     # the group's model: ~68-76 s per 1.9 s simulated (Octave)
 

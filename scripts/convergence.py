@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import gearjax  # noqa: E402,F401
 from gearjax.presets import get_preset  # noqa: E402
-from gearjax.stiffness import GMSOptions, gms_cycle  # noqa: E402
+from gearjax.mesh.stiffness import GMSOptions, gms_cycle  # noqa: E402
 
 
 def _timed(cfg, opts, n):
@@ -61,7 +61,7 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from gearjax.plots import save_atomic
+    from gearjax.plots.gms import save_atomic
 
     p = [r for r in rows if r["mode"] == "paper"]
     s = [r for r in rows if r["mode"] == "smooth"]

@@ -93,7 +93,7 @@ def test_bad_input(tmp_path):
 
 
 def test_cli_bad_input_exit_2(tmp_path, capsys):
-    from gearjax.cli import main
+    from gearjax.cli.app import main
 
     p = tmp_path / "m.csv"
     _table().drop(columns=["channel"]).to_csv(p, index=False)

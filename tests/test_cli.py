@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearjax.cli import main
+from gearjax.cli.app import main
 from gearjax.presets import get_preset, gms_options_for
-from gearjax.stiffness import gms_cycle
+from gearjax.mesh.stiffness import gms_cycle
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 RUN = SHARED / "data" / "phm09-helical1" / "helical 1_30hz_High_1.zip"

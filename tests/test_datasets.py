@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import gearjax.datasets as D
-from gearjax.cli import main
+from gearjax.cli.app import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "scripts" / "specs" / "small.toml"
@@ -127,7 +127,7 @@ def test_store_layout_and_labels(ref, spec_path):
 def test_sample_equals_single_simulation(ref, spec_path):
     """Sample g = the same draw simulated alone: bitwise at the spec's vmap width,
     and to float64 rounding with a single (unbatched) `Simulator.run`."""
-    from gearjax.errors import ProfileErrorSpec
+    from gearjax.mesh.deviations import ProfileErrorSpec
 
     out, _ = ref
     spec = D.load_spec(spec_path)

@@ -8,11 +8,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearjax.dynamics import OdeModel, etd_matrices, integrate, static_equilibrium
-from gearjax.errors import ProfileErrorSpec
-from gearjax.model import RigConfig, assemble, natural_frequencies, with_damping
-from gearjax.simulate import Simulator
-from gearjax.trains import get_train
+from gearjax.dynamics.ode import OdeModel, static_equilibrium
+from gearjax.dynamics.etdrk4 import etd_matrices, integrate
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.dynamics.train import RigConfig
+from gearjax.dynamics.assembly import assemble, natural_frequencies, with_damping
+from gearjax.dynamics.simulate import Simulator
+from gearjax.presets import get_train
 
 REF_FREQS = [104.94, 574.511, 1951.54, 2002.37, 2002.37, 3688.01, 4475.88, 4475.88, 9117.55,
              14547.1, 14547.4, 69614, 69615.4]
@@ -174,7 +176,7 @@ def test_fourth_order_on_time_varying_stiffness():
 def khk_axial():
     """khk at helix angles 0, 2, 4 deg, all with the GMS table of the 2 deg pair, so that
     only the projection of the mesh force (cos / sin of the base helix angle) differs."""
-    from gearjax.dynamics import etd_matrices
+    from gearjax.dynamics.etdrk4 import etd_matrices
 
     out = {}
     gms2 = None
@@ -288,7 +290,7 @@ def test_bad_rig_and_preset():
     ["simulate", "--fs", "1000"],
 ])
 def test_cli_bad_input_exits_2(args, capsys):
-    from gearjax.cli import main
+    from gearjax.cli.app import main
 
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()

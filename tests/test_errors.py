@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from gearjax.errors import (ProfileErrorSpec, draw_profile_errors, e_wheel, profile_coordinates,
-                            wheel_profiles)
+from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors, e_wheel, profile_coordinates, wheel_profiles
 from gearjax.presets import get_preset
 
 KHK = get_preset("khk")

@@ -8,12 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearjax import stiffness as S
-from gearjax.cli import main
-from gearjax.errors import (ProfileErrorSpec, draw_profile_errors, e_wheel, ideal_profile_errors,
-                            profile_coordinates)
-from gearjax.excitation import (build_excitation, draw_excitations, force_over_hunting_period,
-                                mesh_excitation, per_slice_error_map, quadrature_for, table_for)
+from gearjax.mesh import stiffness as S
+from gearjax.cli.app import main
+from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors, e_wheel, ideal_profile_errors, profile_coordinates
+from gearjax.mesh.excitation import build_excitation, draw_excitations, force_over_hunting_period, mesh_excitation, per_slice_error_map, quadrature_for, table_for
 from gearjax.presets import get_preset, gms_options_for
 
 KHK = get_preset("khk")
@@ -180,7 +178,7 @@ def test_error_map_and_plot(khk, tmp_path):
     np.testing.assert_allclose(eg[i, k], np.asarray(e_wheel(err, "gear", 11, 1.0 - lam[i, k])),
                                rtol=1e-9, atol=1e-18)
     png = tmp_path / "fig10.png"
-    from gearjax.plots_errors import plot_error_map
+    from gearjax.plots.errors import plot_error_map
     plot_error_map(em, png)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

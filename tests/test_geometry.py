@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from gearjax.geometry import GearPairConfig
+from gearjax.mesh.geometry import GearPairConfig
 from gearjax.presets import get_preset
 
 

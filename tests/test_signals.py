@@ -230,7 +230,7 @@ def test_input_validation_names_parameter():
 def test_plots_smoke(tmp_path):
     import pandas as pd
 
-    from gearjax import plots_signals as P
+    from gearjax.plots import signals as P
     o = np.linspace(0, 60, 601)
     a = np.exp(-((o - 16) ** 2))
     ax = P.plot_order_spectrum(o, a, [16, 32], (1.0, 0.2))

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from gearjax.presets import get_preset, gms_options_for
-from gearjax.stiffness import (GMSOptions, StiffnessTable, gms_cycle, hertz_stiffness_per_width,
-                               mesh_stiffness, single_pair_stiffness, stiffness_table)
+from gearjax.mesh.stiffness import GMSOptions, StiffnessTable, gms_cycle, hertz_stiffness_per_width, mesh_stiffness, single_pair_stiffness, stiffness_table
 
 
 def _load(ref_dir, name):

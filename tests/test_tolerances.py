@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from gearjax.cli import main
-from gearjax.tolerances import iso_round, profile_tolerances
+from gearjax.cli.app import main
+from gearjax.mesh.tolerances import iso_round, profile_tolerances
 
 
 @pytest.mark.parametrize("cls, f_fa, f_Ha, F_a", [(5, 6.5, 5.5, 8.5), (7, 13.0, 11.0, 17.0)])

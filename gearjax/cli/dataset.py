@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from .cli import JsonOpt, _echo_json, app
+from .app import JsonOpt, echo_json, app
 
 __all__ = ["dataset"]
 
@@ -31,7 +31,7 @@ def dataset(spec: Path = typer.Option(..., "--spec", help="Dataset spec (TOML)."
             quiet: bool = typer.Option(False, "--quiet", help="Plain log lines instead of a progress bar."),
             as_json: bool = JsonOpt):
     """Simulate a dataset grid into a zarr store (resumable; one task per chunk)."""
-    from . import datasets as D
+    from .. import datasets as D
 
     s = D.load_spec(spec)
     if workers is not None and workers < 1:
@@ -73,7 +73,7 @@ def dataset(spec: Path = typer.Option(..., "--spec", help="Dataset spec (TOML)."
             summary = D.generate(s, out, chunk_size=chunk_size, resume=resume, workers=workers,
                                  scheduler=scheduler, progress=progress)
     if as_json:
-        _echo_json(summary)
+        echo_json(summary)
         return
     typer.echo(f"{summary['store']}: {summary['samples']} samples ({summary['samples_resumed']} resumed, "
                f"{summary['samples_written_now']} new), {summary['invalid']} invalid, "

@@ -37,6 +37,7 @@ from typing import Callable, Iterator, Optional, Sequence
 import numpy as np
 
 import gearjax
+from .._resources import available_memory_bytes
 
 __all__ = ["DatasetSpec", "generate", "open", "iter_batches", "auto_chunk_size", "store_info",
            "simulate_samples", "load_spec"]
@@ -123,9 +124,9 @@ class DatasetSpec:
     max_abs: float = 1e6
 
     def __post_init__(self):
-        from .errors import ProfileErrorSpec
-        from .simulate import Simulator
-        from .trains import TRAIN_PRESETS, get_train
+        from ..mesh.deviations import ProfileErrorSpec
+        from ..dynamics.simulate import Simulator
+        from ..presets import TRAIN_PRESETS, get_train
 
         s = object.__setattr__
         s(self, "presets", _list("presets", self.presets, str))
@@ -298,8 +299,8 @@ _SIMS: dict = {}
 
 def _simulator(spec: DatasetSpec, preset: str):
     """Simulator for (preset, fs, duration, settle, channels), cached per process."""
-    from .simulate import Simulator
-    from .trains import get_train
+    from ..dynamics.simulate import Simulator
+    from ..presets import get_train
 
     key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels)
     if key not in _SIMS:
@@ -330,7 +331,7 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
     import jax
     import jax.numpy as jnp
 
-    from .errors import ProfileErrorSpec
+    from ..mesh.deviations import ProfileErrorSpec
 
     idx = np.asarray(indices, dtype=np.int64)
     lab = spec.labels()
@@ -362,21 +363,6 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
 
 
 # ====================================================================== store layout
-def available_memory_bytes() -> int:
-    """MemAvailable of /proc/meminfo (fallback: os.sysconf; 4 GiB if unknown)."""
-    try:
-        with _builtin_open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return 4 << 30
-
-
 def auto_chunk_size(spec: DatasetSpec, workers: int = 1, memory_bytes: Optional[int] = None) -> int:
     """Samples per chunk: a multiple of vmap_width with a ~16 MB float32 zarr chunk, a
     float64 chunk buffer below 1/16 of the available memory per worker, and at least

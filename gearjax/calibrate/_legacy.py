@@ -51,7 +51,8 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from . import __version__
+from .. import __version__
+from .._interp import rfft_power_weights
 
 __all__ = ["CalibrationConfig", "CalibrationProblem", "CalibrationResult", "load_measured", "calibrate",
            "predict_rms", "FREE_GROUPS", "DEFAULT_BOUNDS"]
@@ -203,9 +204,9 @@ class CalibrationProblem:
     differentiable function of the unconstrained vector u (order `self.names`)."""
 
     def __init__(self, measured, config: CalibrationConfig = CalibrationConfig()):
-        from .errors import ProfileErrorSpec
-        from .simulate import Simulator, default_channels
-        from .trains import get_train
+        from ..mesh.deviations import ProfileErrorSpec
+        from ..dynamics.simulate import Simulator, default_channels
+        from ..presets import get_train
 
         cfg = config
         if cfg.method not in ("adam", "lbfgs", "profile"):
@@ -380,9 +381,9 @@ class CalibrationProblem:
         return z
 
     def _prepare_basis(self):
-        from .dynamics import PeriodicForce
-        from .errors import draw_profile_errors
-        from .excitation import build_excitation
+        from ..dynamics.ode import PeriodicForce
+        from ..mesh.deviations import draw_profile_errors
+        from ..mesh.excitation import build_excitation
 
         sim, cfg = self.sim, self.cfg
         keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(cfg.seed), i))(jnp.arange(cfg.draws))
@@ -417,16 +418,11 @@ class CalibrationProblem:
 
     def _masks(self):
         n, fs = self.sim.n_out, self.sim.fs
-        f = np.fft.rfftfreq(n, 1.0 / fs)
-        w = np.full(f.size, 2.0)
-        w[0] = 0.0                                      # mean removed
-        if n % 2 == 0:
-            w[-1] = 1.0
         if self.cfg.band_hz is not None:
             lo, hi = self.cfg.band_hz
             if not (0 <= lo < hi):
                 raise ValueError(f"band_hz = {self.cfg.band_hz} must satisfy 0 <= lo < hi")
-            w = np.where((f >= lo) & (f <= hi), w, 0.0)
+        w = rfft_power_weights(n, fs, self.cfg.band_hz, dc=0.0)      # mean removed
         self._w = jnp.asarray(w / n ** 2)
         t = np.arange(n) / fs
         hann = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
@@ -439,8 +435,8 @@ class CalibrationProblem:
     def _gram(self, ud):
         """Basis statistics for the damping part ud of u: G (S, D, C, nb, nb) (per-sample
         power Gram of the mean-removed basis) and P (S, D, C, nb, n_orders) (complex)."""
-        from .dynamics import etd_matrices
-        from .model import with_damping
+        from ..dynamics.etdrk4 import etd_matrices
+        from ..dynamics.assembly import with_damping
 
         sim = self.sim
         a, b = jnp.log(jnp.asarray(self.lo[self._damp_idx()])), jnp.log(jnp.asarray(self.hi[self._damp_idx()]))
@@ -848,8 +844,8 @@ def calibrate(measured, config: CalibrationConfig = CalibrationConfig(), problem
 # ============================================================== prediction
 @functools.lru_cache(maxsize=8)
 def _cached_sim(preset, fs, duration, settle, max_step_us, channels):
-    from .simulate import Simulator
-    from .trains import get_train
+    from ..dynamics.simulate import Simulator
+    from ..presets import get_train
 
     return Simulator(get_train(preset), fs_hz=fs, duration_s=duration, settle_s=settle, max_step_us=max_step_us,
                      channels=channels, phase="nominal")
@@ -857,7 +853,7 @@ def _cached_sim(preset, fs, duration, settle, max_step_us, channels):
 
 @functools.lru_cache(maxsize=32)
 def _cached_exc(sim_key, grade, source, scales, draws, seed):
-    from .errors import ProfileErrorSpec
+    from ..mesh.deviations import ProfileErrorSpec
 
     sim = _cached_sim(*sim_key)
     spec = ProfileErrorSpec(grade=grade, source=source, scale_f_Ha=scales[0], scale_f_f=scales[1],
@@ -882,8 +878,8 @@ def predict_rms(fit, preset: Optional[str] = None, speed_rps: float = 40.0, load
                 load_label: Optional[str] = None, draws: int = 4, seed: int = 0) -> dict:
     """RMS [g] per channel of the calibrated model (fit: JSON path or dict) at one
     operating point; the load is load_nm [N m] or the fitted torque of load_label."""
-    from .model import with_damping
-    from .dynamics import etd_matrices
+    from ..dynamics.assembly import with_damping
+    from ..dynamics.etdrk4 import etd_matrices
 
     f = _load_fit(fit)
     for k in ("preset", "fs_hz", "duration_s", "gain", "damping", "error_scales"):
@@ -923,7 +919,7 @@ def predict_rms(fit, preset: Optional[str] = None, speed_rps: float = 40.0, load
     for i, ch in enumerate(chans):
         yi = y[:, i, :] - y[:, i, :].mean(-1, keepdims=True)
         if band:
-            from .signals import rms as _rms
+            from ..signals import rms as _rms
             p = np.mean([_rms(v, sim.fs, tuple(band)) ** 2 for v in yi])
         else:
             p = float(np.mean(yi ** 2))
@@ -946,8 +942,8 @@ _SYS_CACHE: dict = {}
 
 
 def _cached_system(key, zeta):
-    from .dynamics import etd_matrices
-    from .model import with_damping
+    from ..dynamics.etdrk4 import etd_matrices
+    from ..dynamics.assembly import with_damping
 
     k = (key, zeta)
     if k not in _SYS_CACHE:

@@ -10,12 +10,12 @@ from typing import Optional
 import numpy as np
 import typer
 
-from .cli import JsonOpt, _echo_json, app
+from .app import JsonOpt, echo_json, app
 
 
 def _phm09(path: Path, plot: Optional[Path]) -> dict:
-    from . import signals as S
-    from .data import phm09
+    from .. import signals as S
+    from ..data import phm09
 
     ds = phm09.load_run(path)
     rows = phm09.summarise_run(ds)
@@ -34,7 +34,7 @@ def _phm09(path: Path, plot: Optional[Path]) -> dict:
 
 
 def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, title) -> dict:
-    from . import signals as S
+    from .. import signals as S
 
     out = {}
     first = None
@@ -52,20 +52,18 @@ def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, t
 
 
 def _plot(o, a, mesh_orders, spacing, path, title):
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .._io import save_figure
+    from ..plots.signals import plot_order_spectrum
 
-    from .plots import save_atomic
-    from .plots_signals import plot_order_spectrum
-
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig = Figure(figsize=(9, 4), constrained_layout=True)
+    ax = fig.subplots()
     plot_order_spectrum(o, a, mesh_orders, spacing, ax=ax, order_range=(0, 1.3 * max(mesh_orders)),
                         log=True, title=title, n_sidebands=2)
     sel = (o > 0.5) & (o < 1.3 * max(mesh_orders))
     ax.set_ylim(max(np.percentile(a[sel], 1), a[sel].max() * 1e-5), a[sel].max() * 2)
-    save_atomic(fig, path)
+    save_figure(fig, path)
 
 
 @app.command()
@@ -93,7 +91,7 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
                "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], fmesh_order, plot,
                                       f"{file.name}: simulated")}
     elif suffix == ".zarr" or file.is_dir():
-        from .datasets import open as open_store
+        from ..datasets import open as open_store
 
         ds = open_store(file)
         if not 0 <= sample < ds.sizes["sample"]:
@@ -109,7 +107,7 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
     else:
         raise ValueError(f"FILE {file}: unknown format (expected .zip, .txt, .npz or .zarr)")
     if as_json:
-        _echo_json(out)
+        echo_json(out)
     else:
         for name, c in out["channels"].items():
             typer.echo(f"{name}: RMS {c['rms_g']:.4g} g; " +
@@ -119,7 +117,7 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
 
 def _mesh_orders(preset: str):
     """Input-shaft orders of the mesh harmonics of a preset (for tables and plots)."""
-    from .trains import get_train
+    from ..presets import get_train
 
     try:
         train = get_train(preset)

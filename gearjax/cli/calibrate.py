@@ -6,7 +6,7 @@ from typing import List, Optional
 
 import typer
 
-from .cli import JsonOpt, _echo_json, app
+from .app import JsonOpt, echo_json, app
 
 
 def _parse_torques(items):
@@ -23,13 +23,13 @@ def _parse_torques(items):
 
 
 def plot_fit(residuals, path) -> None:
-    """Measured vs fitted RMS per point (log axes)."""
-    import matplotlib
+    """Measured vs fitted RMS per point (log axes), saved atomically."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .._io import save_figure
 
-    fig, ax = plt.subplots(figsize=(5, 4.5))
+    fig = Figure(figsize=(5, 4.5), constrained_layout=True)
+    ax = fig.subplots()
     for ch, d in residuals.groupby("channel"):
         ax.loglog(d["measured_rms_g"], d["fitted_rms_g"], "o", label=ch)
         for _, r in d.iterrows():
@@ -40,9 +40,7 @@ def plot_fit(residuals, path) -> None:
     ax.set_xlabel("measured RMS [g]")
     ax.set_ylabel("fitted RMS [g]")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 @app.command()
@@ -62,7 +60,7 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help="CSV: speed,
               max_iter: int = typer.Option(100, "--max-iter"),
               as_json: bool = JsonOpt):
     """Calibrate a preset to measured RMS levels; writes the fit JSON."""
-    from .calibrate import CalibrationConfig, calibrate as _cal
+    from ..calibrate import CalibrationConfig, calibrate as _cal
 
     fr = tuple(s.strip() for s in free.split(",") if s.strip())
     if not fr:
@@ -81,7 +79,7 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help="CSV: speed,
                "metrics": res.metrics, "hessian_condition": res.hessian_condition, "n_solves": res.n_solves,
                "wall_s": res.wall_s, "iterations": res.iterations}
     if as_json:
-        _echo_json(summary)
+        echo_json(summary)
         return
     typer.echo(f"fit written to {out}: loss {res.loss:.4g}, mean |log err| {res.metrics['mean_abs_log_error']:.4f}, "
                f"{res.n_solves} solves, {res.wall_s:.1f} s")

@@ -6,7 +6,9 @@ from typing import Optional
 
 import typer
 
-from .cli import JsonOpt, PresetOpt, _echo_json, app
+from .._io import check_output_path
+from ..random import check_seed
+from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
 
 __all__ = ["tolerances", "errors"]
 
@@ -21,12 +23,12 @@ def tolerances(grade: int = typer.Argument(..., help="Quality grade / class."),
     """Profile tolerances f_Ha, f_f, random amplitude (and F_a) [um] of one wheel."""
     import dataclasses
 
-    from .tolerances import profile_tolerances
+    from ..mesh.tolerances import profile_tolerances
 
     tol = profile_tolerances(grade, module_mm, diameter_mm, source, helix_angle_deg)
     out = dataclasses.asdict(tol)
     if as_json:
-        _echo_json(out)
+        echo_json(out)
         return
     fa = "" if tol.F_a_um is None else f"  F_a {tol.F_a_um:g}"
     typer.echo(f"{source} grade {tol.grade} (m {module_mm:g} mm, d {diameter_mm:g} mm): f_Ha {tol.f_Ha_um:g}  "
@@ -34,25 +36,27 @@ def tolerances(grade: int = typer.Argument(..., help="Quality grade / class."),
 
 
 @app.command(name="errors")
-def errors(preset: str = PresetOpt,
+@with_geometry_options
+def errors(preset: str = PresetOpt, stage: int = StageOpt,
            grade: int = typer.Option(7, "--grade", help="Quality grade (0 = ideal for bgu)."),
            source: str = typer.Option("bgu", "--source", help="bgu | iso1328-2013 | iso1328-1995"),
            seed: int = typer.Option(0, "--seed", help="Random seed (jax.random.key)."),
            mode: Optional[str] = typer.Option(None, "--mode", help="GMS mode: smooth | paper."),
            n_per_mesh: int = typer.Option(64, "--n-per-mesh", help="Samples per mesh period."),
            plot: Optional[Path] = typer.Option(None, "--plot", help="PNG of the per-slice errors (Fig. 10)."),
-           as_json: bool = JsonOpt):
+           as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
     """One draw of profile errors: per-wheel f_Ha mean and the excitation force over the hunting period."""
     import jax
     import numpy as np
 
-    from .errors import ProfileErrorSpec, draw_profile_errors
-    from .excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
-    from .presets import get_preset, gms_options_for
+    from ..mesh.deviations import ProfileErrorSpec, draw_profile_errors
+    from ..mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
+    from ..presets import get_preset, gms_options_for
 
-    if not 0 <= seed < 2**63:
-        raise ValueError(f"seed = {seed} is outside its valid range [0, 2^63)")
-    cfg = get_preset(preset)
+    check_seed(seed)
+    cfg = get_preset(preset, stage, **geometry.fields())
+    if plot is not None:
+        check_output_path(plot, "--plot")
     opts = gms_options_for(preset, mode=mode)
     opts.check_against(cfg)
     spec = ProfileErrorSpec(grade=grade, source=source)
@@ -69,13 +73,14 @@ def errors(preset: str = PresetOpt,
            "excitation_rms_N": float(np.sqrt(np.mean(f**2))),
            "excitation_peak_N": float(np.max(np.abs(f)))}
     if plot is not None:
-        from .plots_errors import plot_error_map
+        from .._io import save_figure
+        from ..plots.errors import plot_error_map
 
-        plot_error_map(per_slice_error_map(cfg, err, opts), plot,
-                       title=f"{preset}: profile errors, {source} grade {grade}, seed {seed}")
+        save_figure(plot_error_map(per_slice_error_map(cfg, err, opts),
+                                   title=f"{preset}: profile errors, {source} grade {grade}, seed {seed}"), plot)
         out["plot"] = str(plot)
     if as_json:
-        _echo_json(out)
+        echo_json(out)
         return
     typer.echo(f"{preset} {source} grade {grade} seed {seed} ({opts.mode}): mean f_Ha pinion "
                f"{out['mean_f_Ha_um']['pinion']:.3f} um, gear {out['mean_f_Ha_um']['gear']:.3f} um")

@@ -1,4 +1,4 @@
-"""Matplotlib (Agg) figures for measured/simulated gear-vibration signals.
+"""Figures (matplotlib `Figure`s, no pyplot) of measured/simulated gear-vibration signals.
 
 Order-spectrum style follows Cohen et al., Nonlinear Dynamics (2024), Fig. 16:
 blue solid lines at mesh harmonics, orange dashed at output-shaft sidebands,
@@ -6,11 +6,10 @@ grey dashed at input-shaft sidebands.
 """
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+__all__ = ["plot_signal", "plot_order_spectrum", "plot_overlay", "plot_rms_vs_speed"]
 
 MESH_COLOR = "tab:blue"
 OUTPUT_SB_COLOR = "tab:orange"
@@ -19,7 +18,7 @@ INPUT_SB_COLOR = "0.55"
 
 def _ax(ax, figsize=(8, 4)):
     if ax is None:
-        _, ax = plt.subplots(figsize=figsize, constrained_layout=True)
+        ax = Figure(figsize=figsize, constrained_layout=True).subplots()
     return ax
 
 
@@ -127,3 +126,23 @@ def plot_rms_vs_speed(table, ax=None, *, channel: str = "input",
     ax.set_title(title or f"PHM09 helical 1, {channel} channel")
     ax.legend(fontsize="small")
     return ax
+
+
+def plot_signal(t, channels: dict, fs, title: str = "signal") -> Figure:
+    """Time signals [g] and their amplitude spectra, one row per channel."""
+    n = len(channels)
+    fig = Figure(figsize=(10, 2.4 * n), constrained_layout=True)
+    axes = fig.subplots(n, 2, squeeze=False)
+    for i, (name, x) in enumerate(channels.items()):
+        x = np.asarray(x)
+        axes[i, 0].plot(t, x, lw=0.5)
+        axes[i, 0].set_ylabel(f"{name} [g]")
+        spec = np.abs(np.fft.rfft(x - x.mean())) * 2 / len(x)
+        f = np.fft.rfftfreq(len(x), 1 / fs)
+        axes[i, 1].semilogy(f / 1e3, spec + 1e-12, lw=0.5)
+        axes[i, 1].set_xlim(0, f[-1] / 1e3)
+        axes[i, 1].set_ylabel("amplitude [g]")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("frequency [kHz]")
+    fig.suptitle(title)
+    return fig

@@ -33,8 +33,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .errors import (ProfileErrors, ProfileErrorSpec, _geometry_numbers, draw_profile_errors,
-                     e_wheel, profile_coordinates)
+from .deviations import ProfileErrors, ProfileErrorSpec, _geometry_numbers, draw_profile_errors, e_wheel, profile_coordinates
 from .geometry import GearPair, GearPairConfig
 from .stiffness import GMSOptions, StiffnessTable, default_n_pairs, paper_slices, stiffness_table
 

@@ -45,13 +45,13 @@ def _is_traced_number(v) -> bool:
 class ProfileErrorSpec:
     """Configuration of the random profile errors (validated at construction).
 
-    grade, source: quality grade and tolerance source (see `gearjax.tolerances`).
-        grade 0 of source "bgu" means no errors (the reference's convention).
+    grade, source: quality grade and tolerance source (see `gearjax.mesh.tolerances`).
+        Ideal gears have ONE encoding: grade 0 of source "bgu" (the reference's
+        convention: no errors), built by `ProfileErrorSpec.ideal()`; `is_ideal` tells.
     scatter: relative half-width of the uniform per-tooth scatter of f_Ha, f_f, n (0.1).
     n_cycles: sine cycles n of Eq. 14; None = 2.5 if z < 20 else 3.5 (per wheel); a
         number (both wheels) or a (pinion, gear) pair.
     n_profile: points of the random term along the profile (100).
-    ideal: True = exactly zero errors (whatever the grade).
     scale_f_Ha, scale_f_f, scale_random: factors (>= 0) on the three terms of Eq. 14, for
         calibration; stored in the runtime pytree `ProfileErrors` (traceable).
     f_Ha_um, f_f_um, random_amplitude_um: overrides of the tabulated tolerances [um, >= 0].
@@ -62,7 +62,6 @@ class ProfileErrorSpec:
     scatter: float = 0.1
     n_cycles: Optional[Union[float, tuple]] = None
     n_profile: int = 100
-    ideal: bool = False
     scale_f_Ha: float = 1.0
     scale_f_f: float = 1.0
     scale_random: float = 1.0
@@ -92,8 +91,6 @@ class ProfileErrorSpec:
         n = self.n_profile
         if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 100_000:
             raise ValueError(f"n_profile = {n!r} is outside its valid range [2, 100000]")
-        if not isinstance(self.ideal, bool):
-            raise ValueError(f"ideal must be True or False, got {self.ideal!r}")
         for name in ("scale_f_Ha", "scale_f_f", "scale_random"):
             v = getattr(self, name)
             if _is_traced_number(v):
@@ -106,6 +103,18 @@ class ProfileErrorSpec:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"{name} = {v!r} is outside its valid range [0, inf) um")
+
+    @classmethod
+    def ideal(cls) -> "ProfileErrorSpec":
+        """Ideal gears: no profile errors (grade 0 of the reference's table)."""
+        return cls(grade=0, source="bgu")
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every term of Eq. 14 is zero for any geometry."""
+        if self.grade == 0 and self.f_Ha_um is None and self.f_f_um is None and self.random_amplitude_um is None:
+            return True
+        return all(v == 0 for v in (self.f_Ha_um, self.f_f_um, self.random_amplitude_um))
 
     def n_cycles_for(self, z: int, which: str) -> float:
         """Nominal sine cycles n of a wheel with z teeth."""
@@ -230,7 +239,7 @@ def _scales(spec, scales):
     return tuple(jnp.asarray(v, jnp.float64) for v in scales)
 
 
-def ideal_profile_errors(geometry, spec: ProfileErrorSpec = ProfileErrorSpec(ideal=True)) -> ProfileErrors:
+def ideal_profile_errors(geometry, spec: ProfileErrorSpec = ProfileErrorSpec.ideal()) -> ProfileErrors:
     """Exactly zero errors with the shapes of `draw_profile_errors`."""
     z_p, z_g, *_ = _geometry_numbers(geometry)
     sa, sb, sc = _scales(spec, None)
@@ -262,7 +271,7 @@ def draw_profile_errors(key, geometry, spec: ProfileErrorSpec = ProfileErrorSpec
 @eqx.filter_jit
 def _draw_jit(key, scales, z_p, z_g, tol_p, tol_g, n_p, n_g, spec):
     sa, sb, sc = scales
-    if spec.ideal or (tol_p.is_zero and tol_g.is_zero):
+    if spec.is_ideal or (tol_p.is_zero and tol_g.is_zero):
         return ProfileErrors(pinion=_zeros_wheel(z_p, spec.n_profile, n_p),
                              gear=_zeros_wheel(z_g, spec.n_profile, n_g),
                              scale_f_Ha=sa, scale_f_f=sb, scale_random=sc)

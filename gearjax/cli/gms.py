@@ -1,0 +1,58 @@
+"""`gearjax gms`: gear mesh stiffness over one mesh cycle (CSV, figure, JSON)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .. import _checks
+from .._io import check_output_path
+from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
+
+
+@app.command()
+@with_geometry_options
+def gms(preset: str = PresetOpt, stage: int = StageOpt,
+        mode: Optional[str] = typer.Option(None, "--mode", help="smooth | paper (default: smooth)."),
+        slice_width_um: Optional[float] = typer.Option(None, "--slice-width-um",
+                                                       help="Slice width of paper mode [um] (default 15)."),
+        n_points: int = typer.Option(512, "--n-points", help="Points over one mesh cycle."),
+        out: Optional[Path] = typer.Option(None, "--out", help="CSV file for the curve."),
+        plot: Optional[Path] = typer.Option(None, "--plot", help="PNG figure."),
+        as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
+    """Gear mesh stiffness over one mesh cycle: min / max / mean [N/m]."""
+    import numpy as np
+
+    from .._io import write_csv
+    from ..mesh.stiffness import gms_cycle
+    from ..presets import get_preset, gms_options_for
+
+    cfg = get_preset(preset, stage, **geometry.fields())
+    _checks.integer("n_points", n_points, 16, 1_000_000)
+    opts = gms_options_for(preset, mode=mode, slice_width_um=slice_width_um)
+    opts.check_against(cfg)
+    for path, flag in ((out, "--out"), (plot, "--plot")):
+        if path is not None:
+            check_output_path(path, flag)
+    tau, k = gms_cycle(cfg, opts, n_points)
+    tau, k = np.asarray(tau), np.asarray(k)
+    res = {"preset": preset, "stage": stage, "mode": opts.mode, "slice_width_um": opts.slice_width_um,
+           "n_points": n_points, "gms_min_N_per_m": float(k.min()), "gms_max_N_per_m": float(k.max()),
+           "gms_mean_N_per_m": float(k.mean()),
+           "gms_mean_per_width_N_per_mm_um": float(k.mean()) * 1e-6 / cfg.face_width_mm,
+           "total_contact_ratio": cfg.summary()["total_contact_ratio"]}
+    if out is not None:
+        write_csv(out, "mesh_cycle_fraction,gms_N_per_m", np.column_stack([tau, k]))
+        res["csv"] = str(out)
+    if plot is not None:
+        from .._io import save_figure
+        from ..plots.gms import plot_gms
+
+        save_figure(plot_gms(tau, k, title=f"{preset} GMS ({opts.mode})"), plot)
+        res["plot"] = str(plot)
+    if as_json:
+        echo_json(res)
+    else:
+        typer.echo(f"GMS {preset} ({opts.mode}): min {res['gms_min_N_per_m']:.5g}  max {res['gms_max_N_per_m']:.5g}  "
+                   f"mean {res['gms_mean_N_per_m']:.5g} N/m  ({res['gms_mean_per_width_N_per_mm_um']:.3f} N/(mm um))")

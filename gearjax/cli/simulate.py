@@ -1,0 +1,109 @@
+"""`gearjax simulate`: vibration signals of any preset (with geometry overrides) for N
+draws of profile errors, or of a calibrated model (`--params FIT.json`)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .._io import check_output_path
+from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
+
+__all__ = ["simulate"]
+
+_DEFAULTS = dict(grade=0, source="bgu", duration_s=0.2, fs=50_000.0, load_nm=10.0)
+
+
+@app.command()
+@with_geometry_options
+def simulate(preset: str = PresetOpt, stage: int = StageOpt,
+             speed_rps: float = typer.Option(40.0, "--speed-rps", help="Input speed [rps]."),
+             load_nm: Optional[float] = typer.Option(None, "--load-nm", help="Brake torque [N m] (default 10)."),
+             load_label: Optional[str] = typer.Option(None, "--load-label",
+                                                      help="With --params: a load label of the fit (e.g. High)."),
+             grade: Optional[int] = typer.Option(None, "--grade",
+                                                 help="Quality grade (0 = ideal profile, bgu only; default 0)."),
+             source: Optional[str] = typer.Option(None, "--source",
+                                                  help="Tolerance source: bgu | iso1328-2013 | iso1328-1995."),
+             duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Kept signal [s] (default 0.2)."),
+             settle_s: Optional[float] = typer.Option(None, "--settle-s", help="Discarded transient [s]."),
+             fs: Optional[float] = typer.Option(None, "--fs", help="Output sampling rate [Hz] (default 50000)."),
+             seed: int = typer.Option(0, "--seed", help="Random seed of the profile errors."),
+             draws: int = typer.Option(1, "--draws", help="Number of profile-error draws."),
+             zeta: Optional[float] = typer.Option(None, "--zeta", help="Modal damping ratio (default 0.05)."),
+             contact_loss: bool = typer.Option(False, "--contact-loss", help="Clip the mesh force at separation."),
+             params: Optional[Path] = typer.Option(None, "--params", help="Calibrated fit (JSON) to apply."),
+             out: Optional[Path] = typer.Option(None, "--out", help="Signals (.npz)."),
+             plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG): signal and spectrum."),
+             as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
+    """Simulate vibration signals; prints per-channel RMS [g]."""
+    for path, flag in ((out, "--out"), (plot, "--plot")):
+        if path is not None:
+            check_output_path(path, flag)
+    if params is not None:
+        fixed = {"--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
+                 "--fs": fs, "--zeta": zeta, "--contact-loss": contact_loss or None,
+                 **{f"--{k.replace('_', '-')}": v for k, v in geometry.fields().items()}}
+        given = [k for k, v in fixed.items() if v is not None]
+        if given:
+            raise ValueError(f"{given[0]} cannot be combined with --params (the fit fixes it)")
+        if stage != 0:
+            raise ValueError("--stage cannot be combined with --params (the fit fixes the geometry)")
+        return _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json)
+    if load_label is not None:
+        raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
+    from ..dynamics.simulate import Simulator
+    from ..dynamics.train import RigConfig
+    from ..mesh.deviations import ProfileErrorSpec
+    from ..presets import get_train
+
+    grade = _DEFAULTS["grade"] if grade is None else grade
+    source = _DEFAULTS["source"] if source is None else source
+    load = _DEFAULTS["load_nm"] if load_nm is None else load_nm
+    spec = ProfileErrorSpec(grade=grade, source=source)
+    base = get_train(preset, stage=stage, **geometry.fields())
+    train = base if zeta is None else get_train(preset, rig=RigConfig(zeta=zeta), stage=stage, **geometry.fields())
+    sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
+                    duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
+                    settle_s=settle_s, contact_loss=contact_loss)
+    res = sim.simulate(speed_rps, load, spec=spec, seed=seed, draws=draws)
+    res = type(res)(t=res.t, channels=res.channels, fs_hz=res.fs_hz, speed_rps=res.speed_rps, load_nm=res.load_nm,
+                    meta={**res.meta, "preset": preset, "grade": grade, "source": source,
+                          "geometry_overrides": geometry.fields()})
+    _report(res, preset, f"grade {grade}", out, plot, as_json)
+
+
+def _report(res, preset, what, out, plot, as_json, extra=None):
+    rms = res.rms()
+    summary = {"preset": preset, "speed_rps": res.speed_rps, "load_nm": res.load_nm, "fs_hz": res.fs_hz,
+               "duration_s": len(res.t) / res.fs_hz, **{k: v for k, v in res.meta.items()},
+               **(extra or {}), "rms_g": rms, "rms_per_draw_g": res.rms_per_draw()}
+    if out is not None:
+        res.save(out)
+        summary["out"] = str(out)
+    if plot is not None:
+        from .._io import save_figure
+        from ..plots.signals import plot_signal
+
+        save_figure(plot_signal(res.t, {k: v[0] for k, v in res.channels.items()}, res.fs_hz,
+                                title=f"{preset}: {res.speed_rps:g} rps, {res.load_nm:g} N m, {what}"), plot)
+        summary["plot"] = str(plot)
+    if as_json:
+        echo_json(summary)
+    else:
+        typer.echo(f"{preset} {res.speed_rps:g} rps {res.load_nm:g} N m {what} ({res.meta['draws']} draw(s)): "
+                   + ", ".join(f"{k} {v:.4g} g" for k, v in rms.items()))
+
+
+def _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json):
+    from ..calibrate import calibrated_model
+
+    if not Path(params).is_file():
+        raise ValueError(f"--params {params}: file not found")
+    if load_nm is not None and load_label is not None:
+        raise ValueError("--load-nm and --load-label are exclusive: give one")
+    model = calibrated_model(str(params), preset)
+    res = model.simulate(speed_rps, load_nm=load_nm, load_label=load_label, draws=draws, seed=seed)
+    _report(res, preset, "calibrated", out, plot, as_json,
+            extra={"params": str(params), "load_label": load_label})

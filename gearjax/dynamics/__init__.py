@@ -1,0 +1,1 @@
+"""Dynamics: train configs -> assembly (System, modes, damping) -> ODE model -> ETDRK4 solve -> Simulator."""

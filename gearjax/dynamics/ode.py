@@ -1,0 +1,124 @@
+"""The time-varying part of the model (paper Eq. 1): drive, brake load and mesh forces.
+
+The system is integrated as y' = L y + N(t, y), y = [x, v] (see `etdrk4.py`); `OdeModel`
+gives N's generalised force and the full vector field.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .._interp import periodic_interp
+from .assembly import System
+
+__all__ = ["PeriodicForce", "OdeModel", "static_equilibrium"]
+
+
+class PeriodicForce(eqx.Module):
+    """A mesh excitation tabulated over its period (e.g. the hunting period): force(tau)
+    [N] by linear interpolation on tau = k / n_per_mesh. One gather per evaluation, so
+    a batched solve does not pay the per-pair, per-tooth lookups at every stage."""
+
+    values: jnp.ndarray                       # (period * n_per_mesh,)
+    n_per_mesh: int = eqx.field(static=True)
+
+    @staticmethod
+    def from_excitation(exc, n_per_mesh: int = 128) -> "PeriodicForce":
+        """Tabulate a `MeshExcitation` (works under vmap)."""
+        tau = jnp.arange(exc.hunting_period * n_per_mesh, dtype=jnp.float64) / n_per_mesh
+        return PeriodicForce(values=exc.force(tau), n_per_mesh=n_per_mesh)
+
+    def scaled(self, s):
+        """The same table multiplied by s (scalar or (B,) per draw)."""
+        s = jnp.asarray(s, jnp.float64)
+        return eqx.tree_at(lambda e: e.values, self, self.values * (s[..., None] if s.ndim else s))
+
+    def force(self, tau):
+        return periodic_interp(self.values, jnp.mod(tau * self.n_per_mesh, self.values.shape[-1]))
+
+
+class OdeModel(eqx.Module):
+    """The time-varying part of the model: drive, load and mesh forces.
+
+    speed_hz: input speed [rps]; load_nm: brake torque [N m]; excitations: one per
+    mesh, each a callable tau -> sum_n k_n e_n [N] (None = ideal profile);
+    contact_loss: clip the mesh force at 0 when the teeth separate.
+    phase: "state" (the mesh phase follows the driver's rotation state: K(x), as the
+    paper's model) or "nominal" (it follows the rigid-body rotation of the motor angle:
+    a linear time-varying system, smooth in every parameter, for calibration).
+    forcing: optional extra generalised force t -> (n,) [N, N m] (test systems).
+    """
+
+    system: System
+    speed_hz: jnp.ndarray
+    load_nm: jnp.ndarray
+    excitations: tuple
+    contact_loss: bool = eqx.field(static=True, default=False)
+    phase: str = eqx.field(static=True, default="state")
+    forcing: Any = eqx.field(static=True, default=None)
+
+    def motor_angle(self, t):
+        """theta_m(t) = 2 pi n_in t [rad] (constant speed)."""
+        return 2.0 * jnp.pi * self.speed_hz * t
+
+    def external(self, t):
+        """Motor torque k_in theta_m on the pinion, brake torque opposing its rotation."""
+        s = self.system
+        f = jnp.zeros(s.n)
+        f = f.at[s.motor_dof].add(s.motor_k * self.motor_angle(t))
+        sign = jnp.sign(s.speed_ratio[s.brake_dof])
+        f = f.at[s.brake_dof].add(-sign * self.load_nm)
+        return f if self.forcing is None else f + self.forcing(t)
+
+    def excitation(self, j, tau):
+        e = self.excitations[j]
+        return 0.0 if e is None else e.force(tau)
+
+    def mesh_forces(self, x, t):
+        """Total generalised mesh force and, per mesh, (k_m, delta, F_c)."""
+        total = jnp.zeros(self.system.n)
+        info = []
+        for j, m in enumerate(self.system.meshes):
+            tau = m.phase(x) if self.phase == "state" else m.nominal_phase(self.motor_angle(t))
+            k = m.stiffness(tau)
+            d = m.h0 @ x
+            Fc = k * d + self.excitation(j, tau)
+            if self.contact_loss:
+                Fc = jnp.maximum(Fc, 0.0)
+            total = total - Fc * m.h0 - k * m.ez2 * (m.h1 @ x) * m.h1
+            info.append((k, d, Fc))
+        return total, info
+
+    def g(self, t, y, args=None):
+        """N's generalised force g for ETDRK4, as [0, g] (2n,): external + mesh + K_mesh_mean x."""
+        n = self.system.n
+        x = y[:n]
+        fm, _ = self.mesh_forces(x, t)
+        lin = jnp.zeros(n)
+        for m in self.system.meshes:
+            lin = lin + m.k_mean * (m.h0 * (m.h0 @ x) + m.ez2 * m.h1 * (m.h1 @ x))
+        return jnp.concatenate([jnp.zeros(n), self.external(t) + fm + lin])
+
+    def rhs(self, t, y, args=None):
+        """Full first-order vector field y' = f(t, y) (for general diffrax solvers)."""
+        n = self.system.n
+        x, v = y[:n], y[n:]
+        fm, _ = self.mesh_forces(x, t)
+        acc = (self.external(t) + fm - self.system.K0 @ x - self.system.C @ v) / self.system.mass
+        return jnp.concatenate([v, acc])
+
+
+def static_equilibrium(model: OdeModel, t0=0.0):
+    """Loaded static deflection at t0, nominal speed: K(tau) x = F(t0) - C v0."""
+    s = model.system
+    v0 = 2 * jnp.pi * model.speed_hz * s.speed_ratio
+    K = s.K0
+    f = model.external(t0) - s.C @ v0
+    for j, m in enumerate(s.meshes):
+        tau0 = jnp.asarray(0.0)
+        K = K + m.stiffness(tau0) * m.structure()
+        f = f - model.excitation(j, tau0) * m.h0
+    x0 = jnp.linalg.solve(K, f)
+    return x0, v0

@@ -1,0 +1,395 @@
+"""Simulation: operating point + profile-error excitations -> vibration signals.
+
+`Simulator` is an `equinox.Module` built once per train and numerics (validated before
+any computation). Its `__call__(speed_rps, load_nm, excitations)` is pure, so `jax.jit`,
+`jax.vmap` and `jax.grad` compose with it; `.simulate()` is the host-side convenience
+(draws keyed by `gearjax.random`, numpy out). Output channels (accelerations in g, SI
+otherwise):
+- "vertical", "horizontal", "axial": sums over all wheels of the y, x, z accelerations
+  (the group's model sums the two wheels);
+- "input", "output": y acceleration of the input pinion and of the output gear (the
+  bearings of the input and output shafts);
+- "x_<wheel>", "y_<wheel>", "z_<wheel>": per wheel; "speed_in", "speed_out" [rps];
+- "mesh_force_<j>" [N] and "dte_<j>" [m] (dynamic transmission error, the mesh
+  compression delta) of mesh j (0-based);
+- "acc_<dof>": the acceleration of any DOF in SI units (m/s^2, rad/s^2).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import typing
+from typing import Optional, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .. import _checks
+from ..random import check_seed, draw_keys, stage_keys
+from .assembly import System, assemble, natural_frequencies, with_damping
+from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
+from .ode import OdeModel, PeriodicForce, static_equilibrium
+from .train import TrainConfig
+
+__all__ = ["Simulator", "SimResult", "default_channels", "G_ACC"]
+
+G_ACC = 9.81   # m/s^2 per g, as the group's model
+
+# Largest request a Simulator accepts: int32 indexing of the time grid, and a signal
+# buffer that a machine holds (per draw: channels x samples float64).
+MAX_SAMPLES = 2**31 - 1
+
+
+def default_channels(train: TrainConfig) -> tuple:
+    if len(train.stages) == 1:
+        return ("vertical", "horizontal", "axial")
+    return ("input", "output")
+
+
+@dataclasses.dataclass(frozen=True)
+class SimResult:
+    """Signals of a simulation: t (T,) [s] and channels name -> (draws, T) arrays."""
+
+    t: np.ndarray
+    channels: dict
+    fs_hz: float
+    speed_rps: float
+    load_nm: float
+    meta: dict
+
+    def rms(self) -> dict:
+        """RMS (mean removed) per channel [channel unit], averaged over draws."""
+        return {k: float(np.mean(np.std(v, axis=-1))) for k, v in self.channels.items()}
+
+    def rms_per_draw(self) -> dict:
+        return {k: [float(v) for v in np.std(a, axis=-1)] for k, a in self.channels.items()}
+
+    def save(self, path) -> None:
+        """Write t, the channels (draws, T) and the metadata (JSON) to an .npz, atomically
+        (the format `gearjax analyze` reads)."""
+        from .._io import write_npz
+
+        meta = {"speed_rps": self.speed_rps, "load_nm": self.load_nm, "fs_hz": self.fs_hz, **self.meta}
+        write_npz(path, t=self.t, meta=json.dumps(meta, default=float), **self.channels)
+
+
+def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple]:
+    """Rows (n,) mapping accelerations to each linear channel, and the special channels."""
+    dn = train.dof_names
+    n = len(dn)
+    wheels = train.wheel_names
+    first = wheels[0] if len(train.stages) == 2 else "pinion"
+    last = wheels[-1] if len(train.stages) == 2 else "gear"
+
+    def row(entries):
+        r = np.zeros(n)
+        for d, v in entries:
+            r[dn.index(d)] = v
+        return r
+
+    rows = {}
+    for d, ch in (("y", "vertical"), ("x", "horizontal"), ("z", "axial")):
+        rows[ch] = row([(f"{d}_{w}", 1.0 / G_ACC) for w in wheels])
+    for w in wheels:
+        for d in ("x", "y", "z"):
+            rows[f"{d}_{w}"] = row([(f"{d}_{w}", 1.0 / G_ACC)])
+    for d in dn:
+        rows[f"acc_{d}"] = row([(d, 1.0)])                 # SI: m/s^2 or rad/s^2
+    rows["input"] = rows[f"y_{first}"]
+    rows["output"] = rows[f"y_{last}"]
+    special = ({"speed_in", "speed_out"} | {f"mesh_force_{j}" for j in range(len(train.stages))}
+               | {f"dte_{j}" for j in range(len(train.stages))})
+    if len(names) == 0:
+        raise ValueError("channels is empty; give at least one channel (e.g. 'vertical')")
+    for nm in names:
+        if nm not in rows and nm not in special:
+            raise ValueError(f"channels: unknown channel {nm!r}; valid: {', '.join(sorted(set(rows) | special))}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"channels has duplicates: {list(names)}")
+    return rows, tuple(special)
+
+
+@typing.final
+class Simulator(eqx.Module):
+    """Compiled-once simulation of one train at one sampling rate and duration.
+
+    train: `TrainConfig` (e.g. `gearjax.get_train("khk")`); fs_hz: output rate [Hz];
+    duration_s: kept signal [s]; settle_s: discarded transient [s] (None: 7 time
+    constants of the lowest mode, 0.05-1 s); max_step_us: largest internal step [us]
+    (default 10: halving it changes the RMS by ~0.1 %); contact_loss: clip the mesh force
+    at zero when the teeth separate; channels: output channel names (module doc);
+    zeta: modal damping ratio overriding the rig's (scalar or per mode);
+    phase: "state" (mesh phase from the pinion's rotation state, default) or "nominal"
+    (from the rigid rotation: smooth in all parameters, for calibration gradients);
+    excitation_table: None (exact per-pair excitation at every stage) or points per mesh
+    of a table over the hunting period (faster in large CPU batches; smears the force
+    jumps at engagement: ~1.7 % on the spur RMS with 128).
+
+    The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
+    other damping (`with_damping`) or other propagators reuses the compiled code.
+    """
+
+    system: System
+    mats: ETDMatrices
+    rows: jnp.ndarray                       # (n_linear_channels, n) acceleration -> channel
+    train: TrainConfig = eqx.field(static=True)
+    fs_hz: float = eqx.field(static=True)
+    n_out: int = eqx.field(static=True)
+    n_lead: int = eqx.field(static=True)
+    steps: int = eqx.field(static=True)
+    contact_loss: bool = eqx.field(static=True)
+    phase: str = eqx.field(static=True)
+    channel_names: tuple = eqx.field(static=True)
+    linear_channels: tuple = eqx.field(static=True)
+    n_per_mesh: Optional[int] = eqx.field(static=True)
+    squarings: tuple = eqx.field(static=True)
+
+    def __init__(self, train: TrainConfig, fs_hz: float, duration_s: float, settle_s: Optional[float] = None,
+                 max_step_us: float = 10.0, contact_loss: bool = False, channels: Optional[Sequence[str]] = None,
+                 zeta=None, n_phase: int = 512, phase: str = "state", excitation_table: Optional[int] = None):
+        if not isinstance(train, TrainConfig):
+            raise ValueError(f"train must be a TrainConfig (e.g. gearjax.get_train('khk')), "
+                             f"got {type(train).__name__}")
+        fs = _checks.number("fs_hz", fs_hz, 0.0, 1e8, lo_open=True, unit="Hz")
+        dur = _checks.number("duration_s", duration_s, 0.0, None, lo_open=True, unit="s")
+        step_us = _checks.number("max_step_us", max_step_us, 0.01, 1000.0, unit="us")
+        settle = _checks.number("settle_s", settle_s, 0.0, None, unit="s", optional=True)
+        _checks.flag("contact_loss", contact_loss)
+        _checks.choice("phase", phase, ("state", "nominal"))
+        _checks.integer("n_phase", n_phase, 16, 1_000_000)
+        if excitation_table is not None:
+            _checks.integer("excitation_table", excitation_table, 8, 100_000)
+        if zeta is not None:
+            z = np.atleast_1d(np.asarray(zeta, dtype=float))
+            if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
+                raise ValueError(f"zeta = {zeta!r} is outside its valid range [0, 1)")
+        n_out = int(round(dur * fs))
+        if n_out < 2:
+            raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
+                             f"[{2 / fs:g}, inf) s (fewer than 2 samples at fs_hz = {fs:g})")
+        steps = max(1, int(math.ceil(1e6 / (step_us * fs) - 1e-9)))
+        names = tuple(channels) if channels is not None else default_channels(train)
+        rows, _ = _channel_rows(train, names)
+        if settle is not None:
+            n_lead = int(math.ceil(settle * fs - 1e-9))
+            _check_grid(n_lead, n_out, steps, fs)
+        system = assemble(train, n_phase=n_phase, zeta=zeta)
+        if settle is None:
+            freqs, _ = natural_frequencies(system.mass, system.K_mean())
+            zmin = max(float(np.min(np.atleast_1d(train.rig.zeta if zeta is None else zeta))), 1e-3)
+            settle = min(1.0, max(0.05, 7.0 / (2 * math.pi * zmin * float(freqs[0]))))
+            n_lead = int(math.ceil(settle * fs - 1e-9))
+        _check_grid(n_lead, n_out, steps, fs)
+        h = 1.0 / (fs * steps)
+        lin = tuple(nm for nm in names if nm in rows)
+        self.system = system
+        self.squarings = etd_squarings(system, h)
+        self.mats = etd_matrices(system, h, self.squarings)
+        self.rows = jnp.asarray(np.stack([rows[nm] for nm in lin])) if lin else jnp.zeros((0, system.n))
+        self.train = train
+        self.fs_hz = fs
+        self.n_out = n_out
+        self.n_lead = n_lead
+        self.steps = steps
+        self.contact_loss = bool(contact_loss)
+        self.phase = phase
+        self.channel_names = names
+        self.linear_channels = lin
+        self.n_per_mesh = excitation_table
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def fs(self) -> float:
+        return self.fs_hz
+
+    @property
+    def h(self) -> float:
+        """Internal step [s]."""
+        return 1.0 / (self.fs_hz * self.steps)
+
+    @property
+    def settle_s(self) -> float:
+        return self.n_lead / self.fs_hz
+
+    @property
+    def natural_frequencies_hz(self) -> np.ndarray:
+        """Natural frequencies [Hz] of the cycle-averaged system."""
+        return np.asarray(self.system.modal_omega) / (2 * np.pi)
+
+    def times(self) -> np.ndarray:
+        """Output sample times [s] (after the settling lead)."""
+        return self.settle_s + np.arange(self.n_out) / self.fs_hz
+
+    # ---------------------------------------------------------------- variants
+    def with_damping(self, zeta) -> "Simulator":
+        """The same simulator with modal damping zeta (traceable; exact gradients)."""
+        system = with_damping(self.system, self.train.rig, zeta)
+        mats = etd_matrices(system, self.h, self.squarings)
+        return eqx.tree_at(lambda s: (s.system, s.mats), self, (system, mats))
+
+    # ---------------------------------------------------------------- checks
+    def check_operating_point(self, speed_rps, load_nm) -> tuple[float, float]:
+        """Validate (speed [rps], load [N m]) on the host; returns them as floats."""
+        speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
+        load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
+        f_mesh = speed * self.train.stages[0].geometry.teeth_pinion
+        if self.fs_hz < 6 * f_mesh:
+            raise ValueError(f"fs_hz = {self.fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
+                             f"(twice the third mesh harmonic at {speed:g} rps)")
+        return speed, load
+
+    # ---------------------------------------------------------------- excitations
+    def draw_excitations(self, keys, spec):
+        """Batched excitations (one per stage, leading axis = draws) for typed keys (B,);
+        stage j uses `gearjax.random.stage_keys(keys, j)`. None when the spec is ideal."""
+        from ..mesh.deviations import ProfileErrorSpec
+        from ..mesh.excitation import draw_excitations, quadrature_for
+
+        if not isinstance(spec, ProfileErrorSpec):
+            raise ValueError(f"spec must be a ProfileErrorSpec (ProfileErrorSpec.ideal() for ideal gears), "
+                             f"got {type(spec).__name__}")
+        if spec.is_ideal:
+            return None
+        out = []
+        for j, st in enumerate(self.train.stages):
+            q = _quadrature(st.geometry, st.gms, spec.n_profile)
+            exc = draw_excitations(stage_keys(keys, j), st.geometry, spec, st.gms, quad=q)
+            out.append(exc if self.n_per_mesh is None else _tabulate(exc, self.n_per_mesh))
+        return tuple(out)
+
+    # ---------------------------------------------------------------- core (pure)
+    def __call__(self, speed_rps, load_nm, excitations=None):
+        """Signals (n_channels, T) of one draw: pure and traceable (jit/vmap/grad).
+
+        speed_rps [rps] and load_nm [N m]: scalars (validated by `simulate`, not here);
+        excitations: one per stage (a `MeshExcitation` or `PeriodicForce`), or None for
+        ideal gears."""
+        system = self.system
+        exc = excitations if excitations is not None else (None,) * len(system.meshes)
+        model = OdeModel(system=system, speed_hz=jnp.asarray(speed_rps, jnp.float64),
+                         load_nm=jnp.asarray(load_nm, jnp.float64), excitations=tuple(exc),
+                         contact_loss=self.contact_loss, phase=self.phase)
+        x0, v0 = static_equilibrium(model)
+        t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead / self.fs_hz, self.fs_hz, self.n_out,
+                          self.steps, mats=self.mats)
+        n = system.n
+        acc = jax.vmap(lambda tt, yy: model.rhs(tt, yy)[n:])(t, ys)
+        lin = acc @ self.rows.T
+        out = []
+        for nm in self.channel_names:
+            if nm in self.linear_channels:
+                out.append(lin[:, self.linear_channels.index(nm)])
+            elif nm == "speed_in":
+                out.append(ys[:, n + system.motor_dof] / (2 * jnp.pi))
+            elif nm == "speed_out":
+                out.append(ys[:, n + system.brake_dof] / (2 * jnp.pi))
+            else:
+                kind, j = nm.rsplit("_", 1)
+                st = jax.vmap(lambda tt, yy: model.mesh_forces(yy[:n], tt)[1][int(j)])(t, ys)
+                out.append(st[2] if kind == "mesh_force" else st[1])
+        return jnp.stack(out)
+
+    # ---------------------------------------------------------------- jitted conveniences
+    def run(self, speed_rps, load_nm, excitations=None):
+        """Jitted `__call__` of one draw: array (n_channels, T)."""
+        return _run_jit(self, speed_rps, load_nm, excitations)
+
+    def run_batch(self, speed_rps, load_nm, excitations):
+        """Jitted vmap of `__call__` over draws: speed/load (B,), excitations with leading axis B."""
+        return _run_batch_jit(self, jnp.asarray(speed_rps, jnp.float64), jnp.asarray(load_nm, jnp.float64),
+                              excitations)
+
+    def simulate(self, speed_rps: float, load_nm: float, spec=None, seed: int = 0, draws: int = 1,
+                 chunk: Optional[int] = None, excitations=None) -> SimResult:
+        """Validated host-side run: `draws` draws of profile errors from `seed` (draw i uses
+        `gearjax.random.draw_keys(seed, [i])`), or the given batched `excitations`;
+        signals as numpy arrays. spec: `ProfileErrorSpec` (default: ideal gears)."""
+        from ..mesh.deviations import ProfileErrorSpec
+
+        speed, load = self.check_operating_point(speed_rps, load_nm)
+        spec = ProfileErrorSpec.ideal() if spec is None else spec
+        draws = _checks.integer("draws", draws, 1, 1_000_000)
+        check_seed(seed)
+        chunk = draws if chunk is None else _checks.integer("chunk", chunk, 1, 1_000_000)
+        self.check_memory(min(chunk, draws))
+        if excitations is None:
+            excitations = self.draw_excitations(draw_keys(seed, np.arange(draws)), spec)
+        outs = []
+        for a in range(0, draws, chunk):
+            b = min(draws, a + chunk)
+            if excitations is None:
+                y = np.asarray(self.run(speed, load))[None].repeat(b - a, 0)
+            else:
+                e = jax.tree_util.tree_map(lambda v: v[a:b], excitations)
+                y = np.asarray(self.run_batch(jnp.full(b - a, speed), jnp.full(b - a, load), e))
+            outs.append(y)
+        y = np.concatenate(outs, 0)
+        ch = {nm: y[:, i, :] for i, nm in enumerate(self.channel_names)}
+        return SimResult(t=self.times(), channels=ch, fs_hz=self.fs_hz, speed_rps=speed, load_nm=load,
+                         meta={"settle_s": self.settle_s, "steps_per_sample": self.steps, "draws": draws,
+                               "seed": seed})
+
+    def bytes_per_draw(self) -> int:
+        """Memory a draw's solve holds [bytes]: saved states (2n), accelerations (n) and
+        channels per kept sample, float64, with a factor 2 for XLA's temporaries."""
+        n = self.system.n
+        return 2 * 8 * self.n_out * (3 * n + len(self.channel_names))
+
+    def check_memory(self, batch: int, available: Optional[int] = None) -> None:
+        """Refuse a batch whose signals cannot fit in memory (before any computation)."""
+        from .._resources import available_memory_bytes
+
+        avail = available_memory_bytes() if available is None else available
+        need = batch * self.bytes_per_draw()
+        if need > 0.8 * avail:
+            fit = max(1, int(0.8 * avail // self.bytes_per_draw()))
+            raise ValueError(f"draws = {batch} is outside its valid range [1, {fit}] on this machine "
+                             f"({need / 2**30:.1f} GiB needed, {avail / 2**30:.1f} GiB available; "
+                             f"use chunk= or a dataset to stream)")
+
+
+def _check_grid(n_lead: int, n_out: int, steps: int, fs: float) -> None:
+    """Refuse grids that exceed int32 indexing (XLA) before anything is allocated."""
+    total = (n_lead + n_out) * steps
+    if total > MAX_SAMPLES:
+        lim = MAX_SAMPLES // steps
+        raise ValueError(f"duration_s + settle_s = {(n_lead + n_out) / fs:g} s is outside its valid range "
+                         f"(0, {lim / fs:g}] s at fs_hz = {fs:g} (int32 step count)")
+
+
+@eqx.filter_jit
+def _run_jit(sim: Simulator, speed, load, excitations):
+    return sim(speed, load, excitations)
+
+
+@eqx.filter_jit
+def _run_batch_jit(sim: Simulator, speed, load, excitations):
+    return jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)
+
+
+@eqx.filter_jit
+def _tabulate_jit(exc, n_per_mesh):
+    return jax.vmap(lambda e: PeriodicForce.from_excitation(e, n_per_mesh))(exc)
+
+
+def _tabulate(exc, n_per_mesh: int):
+    """Batched MeshExcitation -> batched PeriodicForce over the hunting period."""
+    return _tabulate_jit(exc, n_per_mesh)
+
+
+_QUADS: dict = {}
+
+
+def _quadrature(geometry, gms, n_profile: int):
+    """Draw-independent excitation quadrature of a stage (a small bounded cache)."""
+    from ..mesh.excitation import quadrature_for
+
+    key = (geometry, gms, n_profile)
+    if key not in _QUADS:
+        if len(_QUADS) >= 16:
+            _QUADS.pop(next(iter(_QUADS)))
+        _QUADS[key] = quadrature_for(geometry, gms, n_profile=n_profile)
+    return _QUADS[key]

@@ -1,0 +1,106 @@
+"""Train configuration: the rig, the stages (gear meshes) and the DOF order.
+
+DOF order (named once, used everywhere). Each wheel contributes six DOF in the order
+of paper Eq. 2, [x, y, z, theta, phi, psi] (three translations, rotation about the
+shaft axis, tilts about x and y), wheels in the train's order, then the brake
+rotation. The single-stage train lists the gear first, then the pinion, so its 13 DOF
+are exactly paper Eq. 2:
+    x_g, y_g, z_g, theta_g, phi_g, psi_g, x_p, y_p, z_p, theta_p, phi_p, psi_p, theta_b.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..mesh.geometry import GearPairConfig
+from ..mesh.stiffness import GMSOptions
+
+__all__ = ["RigConfig", "Stage", "TrainConfig", "WHEEL_DOFS"]
+
+WHEEL_DOFS = ("x", "y", "z", "theta", "phi", "psi")
+
+
+@dataclasses.dataclass(frozen=True)
+class RigConfig:
+    """Test-rig parameters (SI units unless the name says otherwise).
+
+    Defaults are those of the group's public model (shared/reference/bgu-spur/README.md).
+    """
+
+    bearing_stiffness_n_per_m: float = 1.9e8
+    tilt_stiffness_nm_per_rad: float = 1e8
+    shaft_radius_mm: float = 10.0
+    shaft_length_in_mm: float = 200.0
+    shaft_length_out_mm: float = 600.0
+    shaft_length_mid_mm: float = 100.0
+    brake_inertia_kgm2: float = 4.5e-3
+    damping: str = "modal"
+    zeta: float | tuple = 0.05
+    rayleigh_alpha: float = 0.0
+    rayleigh_beta: float = 0.0
+
+    def __post_init__(self):
+        for name in ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad", "shaft_radius_mm",
+                     "shaft_length_in_mm", "shaft_length_out_mm", "shaft_length_mid_mm",
+                     "brake_inertia_kgm2"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r} is outside its valid range (0, inf)")
+        if self.damping not in ("modal", "rayleigh"):
+            raise ValueError(f"damping = {self.damping!r} must be 'modal' or 'rayleigh'")
+        z = np.atleast_1d(np.asarray(self.zeta, dtype=float))
+        if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
+            raise ValueError(f"zeta = {self.zeta!r} is outside its valid range [0, 1)")
+        for name in ("rayleigh_alpha", "rayleigh_beta"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} = {v!r} is outside its valid range [0, inf)")
+
+    def replace(self, **kw) -> "RigConfig":
+        return dataclasses.replace(self, **kw)
+
+
+@dataclasses.dataclass(frozen=True)
+class Stage:
+    """One gear mesh of a train: geometry and GMS options."""
+
+    geometry: GearPairConfig
+    gms: GMSOptions = GMSOptions()
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A gear train: one stage (13 DOF) or two stages (25 DOF), plus the rig."""
+
+    stages: tuple
+    rig: RigConfig = RigConfig()
+
+    def __post_init__(self):
+        if len(self.stages) not in (1, 2):
+            raise ValueError(f"stages: {len(self.stages)} given, 1 or 2 supported")
+
+    @property
+    def wheel_names(self) -> tuple:
+        if len(self.stages) == 1:
+            return ("gear", "pinion")
+        return ("input_pinion", "intermediate_gear", "intermediate_pinion", "output_gear")
+
+    @property
+    def dof_names(self) -> tuple:
+        names = [f"{d}_{w}" for w in self.wheel_names for d in WHEEL_DOFS]
+        return tuple(names + ["theta_brake"])
+
+    @property
+    def n_dof(self) -> int:
+        return 6 * len(self.wheel_names) + 1
+
+    def dof(self, name: str) -> int:
+        return self.dof_names.index(name)
+
+    def mesh_wheels(self):
+        """(driver, driven) wheel names of each stage."""
+        if len(self.stages) == 1:
+            return [("pinion", "gear")]
+        return [("input_pinion", "intermediate_gear"), ("intermediate_pinion", "output_gear")]

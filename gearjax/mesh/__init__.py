@@ -1,0 +1,1 @@
+"""Mesh physics: geometry -> tooth profile -> stiffness (GMS), tolerances -> deviations -> excitation."""

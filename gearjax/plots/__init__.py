@@ -1,0 +1,1 @@
+"""Figures (matplotlib): one module per subject; functions return or save Figures."""

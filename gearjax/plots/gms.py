@@ -1,0 +1,25 @@
+"""Figures of the gear mesh stiffness. Functions return `matplotlib.figure.Figure`s
+(built without pyplot, so importing gearjax never changes a notebook's backend);
+save them with `gearjax._io.save_figure` (atomic)."""
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["plot_gms"]
+
+
+def plot_gms(tau, k, title: str = "GMS", pairs=None) -> Figure:
+    """GMS [N/m] over one mesh cycle (optionally with the single-pair contributions)."""
+    fig = Figure(figsize=(7, 3.5), constrained_layout=True)
+    ax = fig.subplots()
+    if pairs is not None:
+        for j, kp in enumerate(pairs):
+            ax.plot(tau, np.asarray(kp) / 1e6, lw=0.8, ls="--", label=f"pair {j}")
+    ax.plot(tau, np.asarray(k) / 1e6, "k", lw=1.5, label="total")
+    ax.set_xlabel("mesh cycle fraction")
+    ax.set_ylabel("stiffness [N/um]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    return fig
