@@ -57,7 +57,8 @@ def test_deterministic_and_key_kinds():
 
 
 def test_ideal_and_grade0_are_exactly_zero():
-    for spec in (ProfileErrorSpec(grade=0), ProfileErrorSpec(grade=9, ideal=True)):
+    for spec in (ProfileErrorSpec(grade=0), ProfileErrorSpec.ideal(),
+                 ProfileErrorSpec(grade=9, f_Ha_um=0.0, f_f_um=0.0, random_amplitude_um=0.0)):
         e = draw_profile_errors(jax.random.key(1), KHK, spec)
         ds = jnp.linspace(0, 1, 33)
         assert np.all(np.asarray(wheel_profiles(e, "pinion", ds)) == 0.0)
@@ -137,7 +138,7 @@ def test_bad_key(key):
     (dict(source="x"), "source"), (dict(scatter=-0.1), "scatter"), (dict(scatter=1.0), "scatter"),
     (dict(n_profile=1), "n_profile"), (dict(n_cycles=-1.0), "n_cycles"),
     (dict(scale_f_Ha=-1.0), "scale_f_Ha"), (dict(scale_random=float("nan")), "scale_random"),
-    (dict(f_f_um=-2.0), "f_f_um"), (dict(ideal=1), "ideal"),
+    (dict(f_f_um=-2.0), "f_f_um"),
 ])
 def test_bad_spec(kw, field):
     with pytest.raises(ValueError, match=field):

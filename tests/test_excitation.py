@@ -43,7 +43,7 @@ def _const_errors(cfg, c_p, c_g):
 
 def test_ideal_is_exactly_zero(khk):
     pair, table, quad, _ = khk
-    for spec in (ProfileErrorSpec(ideal=True), ProfileErrorSpec(grade=0)):
+    for spec in (ProfileErrorSpec.ideal(), ProfileErrorSpec(grade=0)):
         exc = build_excitation(quad, draw_profile_errors(jax.random.key(0), KHK, spec))
         assert np.all(np.asarray(exc.P) == 0.0) and np.all(np.asarray(exc.G) == 0.0)
         _, f = force_over_hunting_period(exc, 4)
@@ -178,8 +178,9 @@ def test_error_map_and_plot(khk, tmp_path):
     np.testing.assert_allclose(eg[i, k], np.asarray(e_wheel(err, "gear", 11, 1.0 - lam[i, k])),
                                rtol=1e-9, atol=1e-18)
     png = tmp_path / "fig10.png"
+    from gearjax._io import save_figure
     from gearjax.plots.errors import plot_error_map
-    plot_error_map(em, png)
+    save_figure(plot_error_map(em), png)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -142,13 +142,11 @@ def _geometry_numbers(geometry):
         return (int(geometry.teeth_pinion), int(geometry.teeth_gear), m_n,
                 m_n / math.cos(math.radians(beta)), beta)
     if isinstance(geometry, GearPair):
-        try:
-            z_p, z_g = float(geometry.z_p), float(geometry.z_g)
-            m_n, beta = float(geometry.m_n) * 1e3, math.degrees(float(geometry.beta))
-        except (jax.errors.ConcretizationTypeError, TypeError):
-            raise ValueError("geometry: tooth counts must be concrete (pass the GearPairConfig, "
-                             "or close over the GearPair instead of tracing it)") from None
-        return int(round(z_p)), int(round(z_g)), m_n, m_n / math.cos(math.radians(beta)), beta
+        if isinstance(geometry.m_n, jax.core.Tracer) or isinstance(geometry.beta, jax.core.Tracer):
+            raise ValueError("geometry: the tolerances need a concrete module and helix angle (pass the "
+                             "GearPairConfig, or close over the GearPair instead of tracing it)")
+        m_n, beta = float(geometry.m_n) * 1e3, math.degrees(float(geometry.beta))
+        return geometry.z_p, geometry.z_g, m_n, m_n / math.cos(math.radians(beta)), beta
     raise ValueError(f"geometry must be a GearPairConfig or GearPair, got {type(geometry).__name__}")
 
 

@@ -190,9 +190,9 @@ class GearPairConfig:
         """Lower to the runtime pytree (SI units, float64 scalars)."""
         f = lambda v: jnp.asarray(float(v), dtype=jnp.float64)
         relief = 1.0 if self.tip_relief else 0.0
-        ov = lambda v: f(v) if v is not None else f(float("nan"))
+        ov = lambda v: None if v is None else f(v)
         return GearPair(
-            m_n=f(self.module_mm * 1e-3), z_p=f(self.teeth_pinion), z_g=f(self.teeth_gear),
+            m_n=f(self.module_mm * 1e-3), z_p=int(self.teeth_pinion), z_g=int(self.teeth_gear),
             width=f(self.face_width_mm * 1e-3), alpha_n=f(math.radians(self.pressure_angle_deg)),
             beta=f(math.radians(self.helix_angle_deg)), ha=f(self.addendum_coef),
             hf=f(self.dedendum_coef), r_bore=f(self.bore_radius_mm * 1e-3),
@@ -200,9 +200,10 @@ class GearPairConfig:
             relief_depth=f(self.tip_relief_depth_um * 1e-6),
             relief_bgu=f(1.0 if self.tip_relief_convention == "bgu" else 0.0), crowning=f(self.crowning_um * 1e-6),
             E=f(self.youngs_modulus_gpa * 1e9), nu=f(self.poisson_ratio), rho=f(self.density_kg_m3),
-            overrides=jnp.stack([ov(self.mass_pinion_kg), ov(self.mass_gear_kg),
-                                 ov(self.polar_inertia_pinion_kgm2), ov(self.polar_inertia_gear_kgm2),
-                                 ov(self.tilt_inertia_pinion_kgm2), ov(self.tilt_inertia_gear_kgm2)]),
+            mass_pinion=ov(self.mass_pinion_kg), mass_gear=ov(self.mass_gear_kg),
+            polar_inertia_pinion=ov(self.polar_inertia_pinion_kgm2),
+            polar_inertia_gear=ov(self.polar_inertia_gear_kgm2),
+            tilt_inertia_pinion=ov(self.tilt_inertia_pinion_kgm2), tilt_inertia_gear=ov(self.tilt_inertia_gear_kgm2),
             tilt_div=f(12.0 if self.inertia_formula == "disc" else 1.0),
         )
 
@@ -212,9 +213,9 @@ class GearPairConfig:
 
 
 class WheelProps(eqx.Module):
-    """Radii [m] and the mass properties of one wheel."""
+    """Radii [m] and the mass properties of one wheel (z: tooth count, static)."""
 
-    z: jnp.ndarray
+    z: int = eqx.field(static=True)
     r_pitch: jnp.ndarray
     r_base: jnp.ndarray
     r_tip: jnp.ndarray
@@ -225,11 +226,15 @@ class WheelProps(eqx.Module):
 
 
 class GearPair(eqx.Module):
-    """Runtime gear-pair geometry, SI units (lowered from `GearPairConfig`)."""
+    """Runtime gear-pair geometry, SI units (lowered from `GearPairConfig`).
 
+    Tooth counts are static Python ints (they set array shapes); every other field is a
+    float64 leaf (traceable, differentiable). The mass/inertia overrides are None when
+    the disc formulas apply."""
+
+    z_p: int = eqx.field(static=True)
+    z_g: int = eqx.field(static=True)
     m_n: jnp.ndarray
-    z_p: jnp.ndarray
-    z_g: jnp.ndarray
     width: jnp.ndarray
     alpha_n: jnp.ndarray
     beta: jnp.ndarray
@@ -244,8 +249,13 @@ class GearPair(eqx.Module):
     E: jnp.ndarray
     nu: jnp.ndarray
     rho: jnp.ndarray
-    overrides: jnp.ndarray
     tilt_div: jnp.ndarray
+    mass_pinion: Optional[jnp.ndarray] = None
+    mass_gear: Optional[jnp.ndarray] = None
+    polar_inertia_pinion: Optional[jnp.ndarray] = None
+    polar_inertia_gear: Optional[jnp.ndarray] = None
+    tilt_inertia_pinion: Optional[jnp.ndarray] = None
+    tilt_inertia_gear: Optional[jnp.ndarray] = None
 
     # -------------------------------------------------------------- transverse
     @property
@@ -270,21 +280,23 @@ class GearPair(eqx.Module):
 
     def wheel(self, which: str) -> WheelProps:
         """Radii and mass properties of "pinion" or "gear" (disc at the pitch radius)."""
+        if which not in ("pinion", "gear"):
+            raise ValueError(f"which = {which!r} is not one of: pinion, gear")
         z = self.z_p if which == "pinion" else self.z_g
-        k = 0 if which == "pinion" else 1
         r = self.m_t * z / 2.0
         mass = self.rho * jnp.pi * r**2 * self.width
         polar = mass * r**2 / 2.0
         tilt = mass * (3.0 * r**2 + self.width**2) / self.tilt_div
-        pick = lambda o, v: jnp.where(jnp.isnan(o), v, o)
-        mass_o = pick(self.overrides[k], mass)
-        # Inertias scale with an overridden mass unless overridden themselves.
-        scale = mass_o / mass
+        m_o = getattr(self, f"mass_{which}")
+        j_o = getattr(self, f"polar_inertia_{which}")
+        i_o = getattr(self, f"tilt_inertia_{which}")
+        mass_o = mass if m_o is None else m_o
+        scale = mass_o / mass             # inertias scale with an overridden mass unless overridden
         return WheelProps(
             z=z, r_pitch=r, r_base=r * jnp.cos(self.alpha_t), r_tip=r + self.ha * self.m_n,
             r_root=r - self.hf * self.m_n, mass=mass_o,
-            polar_inertia=pick(self.overrides[2 + k], polar * scale),
-            tilt_inertia=pick(self.overrides[4 + k], tilt * scale))
+            polar_inertia=polar * scale if j_o is None else j_o,
+            tilt_inertia=tilt * scale if i_o is None else i_o)
 
     @property
     def center_distance(self):
@@ -331,7 +343,7 @@ class GearPair(eqx.Module):
         for w in ("pinion", "gear"):
             p = self.wheel(w)
             out[w] = {
-                "teeth": int(round(float(p.z))),
+                "teeth": p.z,
                 "pitch_radius_mm": float(p.r_pitch) * 1e3, "base_radius_mm": float(p.r_base) * 1e3,
                 "tip_radius_mm": float(p.r_tip) * 1e3, "root_radius_mm": float(p.r_root) * 1e3,
                 "mass_kg": float(p.mass), "polar_inertia_kgm2": float(p.polar_inertia),
