@@ -1,16 +1,34 @@
-"""Shared test fixtures. Tests that read ../shared skip cleanly when it is absent."""
+"""Shared test fixtures.
+
+The group's-model reference files are copied into tests/data/bgu-spur (README there), so
+every comparison runs on a fresh clone. Only the PHM09 measured data stays in ../shared:
+its tests skip when it is absent, except under CI (CI=true), where that is a failure.
+"""
+import os
 from pathlib import Path
 
 import pytest
 
 import gearjax  # noqa: F401  (enables float64)
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-REF = SHARED / "reference" / "bgu-spur"
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "tests" / "data" / "bgu-spur"
+SHARED = ROOT.parent / "shared"
+PHM09 = SHARED / "data" / "phm09-helical1"
+
+
+def pytest_sessionstart(session):
+    if os.environ.get("CI", "").lower() == "true" and not PHM09.is_dir():
+        raise pytest.UsageError(f"CI=true but the PHM09 data {PHM09} is absent (../shared is required in CI)")
 
 
 @pytest.fixture
 def ref_dir():
-    if not REF.is_dir():
-        pytest.skip("../shared/reference/bgu-spur is absent")
     return REF
+
+
+@pytest.fixture
+def phm09_dir():
+    if not PHM09.is_dir():
+        pytest.skip("../shared/data/phm09-helical1 is absent")
+    return PHM09
