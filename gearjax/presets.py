@@ -28,7 +28,7 @@ import dataclasses
 from typing import Optional
 
 from .mesh.geometry import GearPairConfig
-from .mesh.stiffness import GMSOptions
+from .mesh.stiffness import GMSOptions, gms_method
 
 __all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "preset", "get_preset", "get_train", "gms_options_for",
            "preset_names"]
@@ -108,10 +108,15 @@ def get_preset(name: str, stage: int = 0, **overrides) -> GearPairConfig:
     return GearPairConfig(**kw)
 
 
-def gms_options_for(name: str, **overrides) -> GMSOptions:
-    """The preset's default `GMSOptions`, with overrides (None = keep)."""
+def gms_options_for(name: str, mode: Optional[str] = None, slice_width_um: Optional[float] = None,
+                    **overrides) -> GMSOptions:
+    """The preset's default `GMSOptions`, with overrides (None = keep); mode ("smooth" or
+    "paper") and slice_width_um [um] select the method (`SmoothGMS()` / `PaperGMS(...)`)."""
     kw = dict(preset(name).gms)
     kw.update({k: v for k, v in overrides.items() if v is not None})
+    if mode is not None or slice_width_um is not None:
+        kw["method"] = gms_method("smooth" if mode is None and slice_width_um is None else (mode or "paper"),
+                                  slice_width_um)
     return GMSOptions(**kw)
 
 

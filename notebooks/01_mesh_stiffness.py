@@ -39,7 +39,7 @@ import numpy as np
 import gearjax  # noqa: F401  (enables float64)
 from gearjax.mesh.excitation import paper_slices, table_for
 from gearjax.presets import get_preset
-from gearjax.mesh.stiffness import GMSOptions, mesh_stiffness, n_slices_for, single_pair_stiffness
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS, mesh_stiffness, n_slices_for, single_pair_stiffness
 
 FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
 FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
@@ -92,7 +92,7 @@ print(f"k'(lam): {kp.min() / 1e9:.2f} .. {kp.max() / 1e9:.2f} N/(mm um)")
 # face end).
 
 # %%
-opt_coarse = GMSOptions(mode="paper", slice_width_um=500.0)
+opt_coarse = GMSOptions(method=PaperGMS(slice_width_um=500.0))
 n_coarse = n_slices_for(cfg, opt_coarse)
 r = eps_b / eps_a
 lam_lead = jnp.linspace(0.0, 1.0 + r, 600)
@@ -143,7 +143,7 @@ print(f"growth phase: 0 .. {min(eps_a, eps_b):.3f} mesh periods; 'constant' phas
 # converged `"paper"` mode (15 um slices).
 
 # %%
-opt15 = GMSOptions(mode="paper", slice_width_um=15.0)
+opt15 = GMSOptions(method=PaperGMS(slice_width_um=15.0))
 n15 = n_slices_for(cfg, opt15)
 pair_fn = jax.jit(lambda p, t, lam: single_pair_stiffness(p, t, lam, opt15, n15))
 tau_s = np.linspace(0.0, eps_g, 800)
@@ -292,7 +292,7 @@ assert (k_spur.max() - k_spur.min()) > 3 * (k_smooth.max() - k_smooth.min())
 widths = [15.0, 250.0, 1000.0] if FAST else [10.0, 15.0, 25.0, 50.0, 100.0, 250.0, 500.0, 1000.0]
 res = {}
 for sw in widths:
-    opt = GMSOptions(mode="paper", slice_width_um=sw)
+    opt = GMSOptions(method=PaperGMS(slice_width_um=sw))
     n_sl = n_slices_for(cfg, opt)
     k = gms_of(pair, table, opt, n_sl)                   # compile + run
     f = gms_fn[(opt.mode, opt.slice_width_um, n_sl)]

@@ -17,7 +17,7 @@ import jax.numpy as jnp  # noqa: E402
 import gearjax  # noqa: E402,F401
 from _bench import report, timed  # noqa: E402
 from gearjax.presets import get_preset  # noqa: E402
-from gearjax.mesh.stiffness import GMSOptions, mesh_stiffness, n_slices_for, stiffness_table  # noqa: E402
+from gearjax.mesh.stiffness import GMSOptions, gms_method, mesh_stiffness, n_slices_for, stiffness_table  # noqa: E402
 
 
 def main(argv=None):
@@ -29,7 +29,7 @@ def main(argv=None):
     tau = jnp.arange(a.n_points) / a.n_points
     rows = []
     for mode in ("smooth", "paper"):
-        opts = GMSOptions(mode=mode)
+        opts = GMSOptions(method=gms_method(mode))
         ns = n_slices_for(cfg, opts) if mode == "paper" else None
 
         def one(p):

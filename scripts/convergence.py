@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import gearjax  # noqa: E402,F401
 from gearjax.presets import get_preset  # noqa: E402
-from gearjax.mesh.stiffness import GMSOptions, gms_cycle  # noqa: E402
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS, gms_cycle  # noqa: E402
 
 
 def _timed(cfg, opts, n):
@@ -45,7 +45,7 @@ def main(argv=None):
     err = lambda k: float(np.max(np.abs(k - ref)) / ref.mean())
     rows = []
     for w in (1000, 500, 300, 200, 100, 50, 30, 20, 15, 10):
-        k, t = _timed(cfg, GMSOptions(mode="paper", slice_width_um=float(w), n_table=4097), a.n_points)
+        k, t = _timed(cfg, GMSOptions(method=PaperGMS(slice_width_um=float(w)), n_table=4097), a.n_points)
         rows.append({"mode": "paper", "slice_width_um": w, "slices_per_mm": 1000 / w,
                      "evaluations": int(W_mm * 1000 / w), "error": err(k), "time_s": t})
     for n in (9, 13, 17, 25, 33, 65, 129, 257):

@@ -17,7 +17,7 @@ from gearjax.presets import get_preset, gms_options_for
 KHK = get_preset("khk")
 SPUR = get_preset("bgu_spur_17_38")
 SMOOTH = S.GMSOptions()
-PAPER = S.GMSOptions(mode="paper")
+PAPER = S.GMSOptions(method=S.PaperGMS())
 SPUR_OPTS = gms_options_for("bgu_spur_17_38")        # reference path, pressure load angle
 
 # jitted reference quantities from gearjax.stiffness
@@ -211,4 +211,4 @@ def test_bad_input(khk):
                         SMOOTH, table=khk[1]) if False else build_excitation(
             khk[2], draw_profile_errors(jax.random.key(0), KHK, ProfileErrorSpec(n_profile=10)))
     with pytest.raises(ValueError, match="slice_width_um"):
-        mesh_excitation(KHK, err, S.GMSOptions(mode="paper", slice_width_um=30000.0))
+        mesh_excitation(KHK, err, S.GMSOptions(method=S.PaperGMS(slice_width_um=30000.0)))

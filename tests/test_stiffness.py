@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gearjax.presets import get_preset, gms_options_for
-from gearjax.mesh.stiffness import GMSOptions, StiffnessTable, gms_cycle, hertz_stiffness_per_width, mesh_stiffness, single_pair_stiffness, stiffness_table
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS, StiffnessTable, gms_method, gms_cycle, hertz_stiffness_per_width, mesh_stiffness, single_pair_stiffness, stiffness_table
 
 
 def _load(ref_dir, name):
@@ -117,7 +117,7 @@ def test_single_pair_phases_table1(mode):
     n = 65
     table = StiffnessTable(k=jnp.full(n, kc), K=jnp.linspace(0, kc, n))
     t = np.linspace(-0.2, ea + eb + 0.2, 2001)             # mesh periods since engagement
-    opts = GMSOptions(mode=mode, slice_width_um=15.0)
+    opts = GMSOptions(method=gms_method(mode, 15.0 if mode == "paper" else None))
     ns = int(20e-3 / 15e-6)
     k = np.asarray(single_pair_stiffness(pair, table, jnp.asarray(t / ea), opts, ns))
     W = cfg.face_width_mm * 1e-3
@@ -131,7 +131,7 @@ def test_single_pair_phases_table1(mode):
 def test_helix_zero_is_spur_in_both_modes():
     cfg = get_preset("khk", helix_angle_deg=0.0)
     _, ks = gms_cycle(cfg, GMSOptions(), 256)
-    _, kp = gms_cycle(cfg, GMSOptions(mode="paper", slice_width_um=100.0), 256)
+    _, kp = gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=100.0)), 256)
     np.testing.assert_allclose(np.asarray(kp), np.asarray(ks), rtol=1e-12)
     # spur: steps between single and double contact, double fraction eps_alpha - 1
     ea = cfg.summary()["transverse_contact_ratio"]
@@ -152,7 +152,7 @@ def test_convergence_paper_and_smooth():
     _, ref = gms_cycle(cfg, GMSOptions(**fine), 256)
     ref = np.asarray(ref)
     err = lambda k: np.max(np.abs(np.asarray(k) - ref)) / ref.mean()
-    errs = [err(gms_cycle(cfg, GMSOptions(mode="paper", slice_width_um=w, **fine), 256)[1])
+    errs = [err(gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=w), **fine), 256)[1])
             for w in (1000.0, 100.0, 15.0)]
     assert errs[2] < 0.01
     assert errs[0] > errs[1] > errs[2]
@@ -207,6 +207,6 @@ def test_bad_gms_options():
     with pytest.raises(ValueError, match="slice_width_um"):
         GMSOptions(slice_width_um=0.0)
     with pytest.raises(ValueError, match="slice_width_um"):
-        gms_cycle(get_preset("khk"), GMSOptions(mode="paper", slice_width_um=30000.0))
+        gms_cycle(get_preset("khk"), GMSOptions(method=PaperGMS(slice_width_um=30000.0)))
     with pytest.raises(ValueError, match="mode"):
-        GMSOptions(mode="exact")
+        GMSOptions(method="exact")

@@ -25,18 +25,21 @@ Two integration modes share all of the above:
 """
 from __future__ import annotations
 
+import abc
 import math
-from typing import Optional
+import typing
+from typing import ClassVar, Optional
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _checks
 from .geometry import GearPair, GearPairConfig
 from .profile import involute_point, relief, tooth_profile
 
-__all__ = ["GMSOptions", "StiffnessTable", "slice_compliances", "stiffness_table",
+__all__ = ["GMSOptions", "GMSMethod", "SmoothGMS", "PaperGMS", "gms_method", "n_slices_for", "StiffnessTable", "slice_compliances", "stiffness_table",
            "single_pair_stiffness", "paper_slices", "mesh_stiffness", "gms_cycle", "SAINSOT_TABLE6",
            "hertz_stiffness_per_width"]
 
@@ -51,11 +54,77 @@ SAINSOT_TABLE6 = {
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(32)
 
 
+class GMSMethod(eqx.Module):
+    """How the slices in contact are summed (a value passed in `GMSOptions(method=...)`)."""
+
+    mode: ClassVar[str]
+
+    @abc.abstractmethod
+    def n_slices(self, width_mm: float) -> Optional[int]:
+        """Static slice count for a face width [mm] (None: no slices)."""
+
+    @abc.abstractmethod
+    def helical_pair(self, pair: GearPair, table: "StiffnessTable", lam_lead, n_slices):
+        """Single-pair stiffness [N/m] of a helical pair at leading-slice position lam_lead."""
+
+    @abc.abstractmethod
+    def spur_width(self, pair: GearPair):
+        """Loaded width [m] of a spur pair (every slice at the same profile height)."""
+
+
+@typing.final
+class SmoothGMS(GMSMethod):
+    """The exact integral of k'(lam) over the loaded width (differentiable in helix angle
+    and face width): Eq. 5 with the slice width going to zero."""
+
+    mode: ClassVar[str] = "smooth"
+
+    def n_slices(self, width_mm: float) -> Optional[int]:
+        return None
+
+    def helical_pair(self, pair, table, lam_lead, n_slices):
+        r = _lag(pair)
+        lo = jnp.clip(lam_lead - r, 0.0, 1.0)
+        hi = jnp.clip(lam_lead, 0.0, 1.0)
+        return pair.width / r * (table.integral(hi) - table.integral(lo))
+
+    def spur_width(self, pair):
+        return pair.width
+
+
+@typing.final
+class PaperGMS(GMSMethod):
+    """The paper's Table-1 ceil-index slice masks with slices of `slice_width_um` [um]
+    (paper Sec. 3.2: under 1 % error from about 15 um on)."""
+
+    mode: ClassVar[str] = "paper"
+    slice_width_um: float = eqx.field(static=True, default=15.0)
+
+    def __check_init__(self):
+        _checks.number("slice_width_um", self.slice_width_um, 0.0, None, lo_open=True, unit="um")
+
+    def n_slices(self, width_mm: float) -> int:
+        """floor(W / W_slice)."""
+        return int(math.floor(width_mm * 1e3 / self.slice_width_um + 1e-9))
+
+    def helical_pair(self, pair, table, lam_lead, n_slices):
+        return jnp.sum(paper_slices(pair, table, lam_lead, self, n_slices)[1], -1)
+
+    def spur_width(self, pair):
+        ws = self.slice_width_um * 1e-6
+        return jnp.floor(pair.width / ws + 1e-9) * ws
+
+
+# Slices of paper mode are allocated per evaluation point: bound their count.
+MAX_SLICE_EVALUATIONS = 50_000_000
+
+
+@typing.final
 class GMSOptions(eqx.Module):
     """Options of the GMS computation (validated at construction).
 
-    mode: "smooth" (exact integral over the loaded width) or "paper" (Table 1 masks).
-    slice_width_um: slice width of "paper" mode [um] (paper: 15 um).
+    method: `SmoothGMS()` (default: exact integral over the loaded width) or
+        `PaperGMS(slice_width_um=15)` (the paper's Table 1 masks).
     n_table: points of the k'(lam) table along the path of contact.
     path: how a contact position maps to the two contact radii: "line_of_action"
         (physical: uniform motion along the line of action) or "reference" (the
@@ -65,30 +134,44 @@ class GMSOptions(eqx.Module):
         group's spur model does).
     """
 
-    mode: str = eqx.field(static=True, default="smooth")
-    slice_width_um: float = eqx.field(static=True, default=15.0)
+    method: GMSMethod = SmoothGMS()
     n_table: int = eqx.field(static=True, default=129)
     path: str = eqx.field(static=True, default="line_of_action")
     load_angle: str = eqx.field(static=True, default="local")
 
     def __check_init__(self):
-        if self.mode not in ("smooth", "paper"):
-            raise ValueError(f"mode = {self.mode!r} must be 'smooth' or 'paper'")
-        sw = self.slice_width_um
-        if not (isinstance(sw, (int, float)) and math.isfinite(sw) and sw > 0):
-            raise ValueError(f"slice_width_um = {sw!r} is outside its valid range (0, face width]")
-        if not (isinstance(self.n_table, int) and 8 <= self.n_table <= 100000):
-            raise ValueError(f"n_table = {self.n_table!r} is outside its valid range [8, 100000]")
-        if self.path not in ("line_of_action", "reference"):
-            raise ValueError(f"path = {self.path!r} must be 'line_of_action' or 'reference'")
-        if self.load_angle not in ("local", "pressure"):
-            raise ValueError(f"load_angle = {self.load_angle!r} must be 'local' or 'pressure'")
+        if not isinstance(self.method, GMSMethod):
+            raise ValueError(f"method must be SmoothGMS() or PaperGMS(slice_width_um=...), got {self.method!r}")
+        _checks.integer("n_table", self.n_table, 8, 100_000)
+        _checks.choice("path", self.path, ("line_of_action", "reference"))
+        _checks.choice("load_angle", self.load_angle, ("local", "pressure"))
+
+    @property
+    def mode(self) -> str:
+        """"smooth" or "paper" (the method's name)."""
+        return self.method.mode
+
+    @property
+    def slice_width_um(self) -> Optional[float]:
+        """Slice width of paper mode [um] (None in smooth mode)."""
+        return getattr(self.method, "slice_width_um", None)
 
     def check_against(self, cfg: GearPairConfig) -> None:
         """Checks that need the geometry: slice width within (0, face width]."""
-        if not self.slice_width_um <= cfg.face_width_mm * 1e3:
-            raise ValueError(f"slice_width_um = {self.slice_width_um} is outside its valid range "
+        sw = self.slice_width_um
+        if sw is not None and not sw <= cfg.face_width_mm * 1e3:
+            raise ValueError(f"slice_width_um = {_checks.fmt(sw)} is outside its valid range "
                              f"(0, {cfg.face_width_mm * 1e3:g}] um (the face width)")
+
+
+def gms_method(mode: str = "smooth", slice_width_um: Optional[float] = None) -> GMSMethod:
+    """The method value for a mode name (the command line's spelling)."""
+    _checks.choice("mode", mode, ("smooth", "paper"))
+    if mode == "smooth":
+        if slice_width_um is not None:
+            raise ValueError("slice_width_um applies to mode 'paper' only (smooth mode has no slices)")
+        return SmoothGMS()
+    return PaperGMS() if slice_width_um is None else PaperGMS(slice_width_um=slice_width_um)
 
 
 def hertz_stiffness_per_width(pair: GearPair):
@@ -217,28 +300,18 @@ def single_pair_stiffness(pair: GearPair, table: StiffnessTable, lam_lead,
                           options: GMSOptions = GMSOptions(), n_slices: Optional[int] = None):
     """Stiffness of one tooth pair [N/m] when its leading slice is at lam_lead (Eq. 5).
 
-    The pair is in contact for lam_lead in [0, 1 + r], r = eps_beta / eps_alpha.
+    The pair is in contact for lam_lead in [0, 1 + r], r = eps_beta / eps_alpha. A spur
+    pair (r = 0) has every slice at the same profile height: W k'(lam_lead).
     """
-    W = pair.width
     r = _lag(pair)
     lam_lead = jnp.asarray(lam_lead)
     spur = r < 1e-12
-    r_safe = jnp.where(spur, 1.0, r)
+    safe = eqx.tree_at(lambda p: p.beta, pair, jnp.where(spur, 0.1, pair.beta))   # r > 0 where unused
     inside = (lam_lead >= 0.0) & (lam_lead <= 1.0)
-    spur_val = jnp.where(inside, W * table.value(lam_lead), 0.0)
-    if options.mode == "smooth":
-        lo = jnp.clip(lam_lead - r_safe, 0.0, 1.0)
-        hi = jnp.clip(lam_lead, 0.0, 1.0)
-        hel = W / r_safe * (table.integral(hi) - table.integral(lo))
-        return jnp.where(spur, spur_val, hel)
-    # paper mode: Table 1 ceil-index masks
-    if n_slices is None:
+    spur_val = jnp.where(inside, options.method.spur_width(pair) * table.value(lam_lead), 0.0)
+    if options.mode == "paper" and n_slices is None:
         raise ValueError("n_slices is required in paper mode")
-    ws = options.slice_width_um * 1e-6
-    hel = jnp.sum(paper_slices(pair, table, lam_lead, options, n_slices)[1], -1)
-    # spur: every slice at the same height
-    nfull = jnp.floor(W / ws + 1e-9)
-    spur_val = jnp.where(inside, nfull * ws * table.value(lam_lead), 0.0)
+    hel = options.method.helical_pair(safe, table, lam_lead, n_slices)
     return jnp.where(spur, spur_val, hel)
 
 
@@ -281,9 +354,9 @@ def mesh_stiffness(pair: GearPair, table: StiffnessTable, tau, options: GMSOptio
     return jnp.sum(k, -1)
 
 
-def n_slices_for(cfg: GearPairConfig, options: GMSOptions) -> int:
-    """Number of slices of "paper" mode: floor(W / W_slice)."""
-    return int(math.floor(cfg.face_width_mm * 1e3 / options.slice_width_um + 1e-9))
+def n_slices_for(cfg: GearPairConfig, options: GMSOptions) -> Optional[int]:
+    """Number of slices of "paper" mode: floor(W / W_slice) (None in smooth mode)."""
+    return options.method.n_slices(cfg.face_width_mm)
 
 
 def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points: int = 512):
@@ -292,9 +365,15 @@ def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points:
     Validates the options against the geometry before any computation.
     """
     options.check_against(cfg)
+    n_points = _checks.integer("n_points", n_points, 2, 10_000_000)
     pair = cfg.to_runtime()
     n_pairs = default_n_pairs(float(pair.eps_gamma)) + 1
-    n_slices = n_slices_for(cfg, options) if options.mode == "paper" else None
+    n_slices = n_slices_for(cfg, options)
+    if n_slices is not None and n_slices * n_points * n_pairs > MAX_SLICE_EVALUATIONS:
+        lim = MAX_SLICE_EVALUATIONS / (n_points * n_pairs)
+        raise ValueError(f"slice_width_um = {_checks.fmt(options.slice_width_um)} is outside its valid range "
+                         f"[{cfg.face_width_mm * 1e3 / lim:.3g}, {cfg.face_width_mm * 1e3:g}] um for "
+                         f"{n_points} points ({n_slices} slices would be evaluated per point and pair)")
     tau = jnp.arange(n_points) / n_points
     return tau, _gms_jit(pair, tau, options, n_pairs, n_slices)
 
