@@ -14,7 +14,9 @@ Presets:
   nu 0.3, rho 7840, bore radius 10 mm, parabolic tip relief 1 mm x 1 mm, with the
   reference's GMS conventions (contact radius linear in time, constant pressure angle)
   and its rig: bearings 1.9e8 N/m, tilting stiffness 1e8 N m/rad, shafts radius 10 mm,
-  lengths 200 and 600 mm, brake 4.5e-3 kg m^2, modal zeta 0.05.
+  lengths 200 and 600 mm, brake 4.5e-3 kg m^2, modal zeta 0.05; and its profile-deviation
+  conventions (`deviations`: rows uniform in radius, spline, the error force looked up by
+  the nominal input angle; `gearjax.mesh.deviations.deviation_conventions_for`).
 - `ross_62_62`: m 2 mm, 62:62, W 20 mm, bore diameter 35 mm, E 206 GPa, nu 0.3,
   rho 7810, no relief (the ROSS rotordynamics library's gear pair).
 - `phm09_helical`: two-stage helical train with the PHM09 gearbox's teeth (16:48, then
@@ -45,6 +47,7 @@ class Preset:
     stages: tuple
     gms: tuple = ()          # (field, value) pairs of GMSOptions, shared by the stages
     rig: tuple = ()          # (field, value) pairs of RigConfig
+    deviations: tuple = ()   # (field, value) pairs of mesh.deviations.DeviationConventions
 
     @property
     def n_stages(self) -> int:
@@ -71,7 +74,11 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("khk", "the paper's KHK helical pair (reconstructed): m_n 2 mm, 20:40, helix 21.5 deg, W 20 mm",
            (tuple(_KHK.items()),)),
     Preset("bgu_spur_17_38", "the group's public spur model: m 3 mm, 17:38, W 15 mm, tip relief, its conventions",
-           (tuple(_BGU_SPUR.items()),), gms=(("path", "reference"), ("load_angle", "pressure"))),
+           (tuple(_BGU_SPUR.items()),), gms=(("path", "reference"), ("load_angle", "pressure")),
+           rig=(("damping_frame", "absolute"),),
+           # the group's model's deviation conventions (docs/excitation.md): rows uniform in
+           # radius, spline, error force looked up by the nominal input angle
+           deviations=(("grid", "radius"), ("interpolation", "spline"), ("excitation_phase", "nominal"))),
     Preset("ross_62_62", "the ROSS rotordynamics pair: m 2 mm, 62:62, W 20 mm, bore 35 mm",
            (tuple(_ROSS.items()),)),
     Preset("phm09_helical", "two-stage train with the PHM09 gearbox's teeth (16:48, 24:40), assumed dimensions",

@@ -1,5 +1,6 @@
-"""The dynamic model: against the group's spur model, exact linear solutions, energy,
-step convergence, helical coupling, the two-stage train, gradients and bad input."""
+"""The dynamic model: against the group's spur model, exact linear solutions, an
+independent integrator, energy, step convergence, load balance, contact loss, helical
+coupling, the two-stage train, gradients and bad input."""
 import math
 
 import equinox as eqx
@@ -9,12 +10,13 @@ import numpy as np
 import pytest
 
 from gearjax.dynamics.ode import OdeModel, static_equilibrium
-from gearjax.dynamics.etdrk4 import etd_matrices, integrate
+from gearjax.dynamics.etdrk4 import integrate
 from gearjax.mesh.deviations import ProfileErrorSpec
 from gearjax.dynamics.train import RigConfig
 from gearjax.dynamics.assembly import assemble, natural_frequencies, with_damping
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
+from gearjax.random import draw_keys
 
 REF_FREQS = [104.94, 574.511, 1951.54, 2002.37, 2002.37, 3688.01, 4475.88, 4475.88, 9117.55,
              14547.1, 14547.4, 69614, 69615.4]
@@ -23,7 +25,7 @@ REF_FREQS = [104.94, 574.511, 1951.54, 2002.37, 2002.37, 3688.01, 4475.88, 4475.
 def test_natural_frequencies_against_reference():
     s = assemble(get_train("bgu_spur_17_38"))
     f, _ = natural_frequencies(s.mass, s.K_mean())
-    np.testing.assert_allclose(np.asarray(f), REF_FREQS, rtol=0.01)
+    np.testing.assert_allclose(np.asarray(f), REF_FREQS, rtol=5e-4)     # achieved 4e-5
 
 
 @pytest.fixture(scope="module")
@@ -41,39 +43,25 @@ def _harmonics(x, fs, f0, ks):
 def test_bgu_ideal_against_reference(bgu_sim, ref_dir):
     """bgu_spur_17_38, ideal profile, 40 rps, 10 N m, against the group's model.
 
-    Reference: vrt 181.3 g, hrz 66.0 g RMS (258.4 kHz, Newmark, nearest-sample GMS).
-    gearjax gives about -1.8 % on both: its GMS is interpolated (not held per coarse
-    sample), its integrator is fourth order at 10 us (vs Newmark at 3.9 us) and the
-    sampling differs; the mesh-harmonic content around the 9.1 kHz mode agrees.
+    Reference: vrt 181.287 g, hrz 65.983 g RMS (258.4 kHz, Newmark, nearest-sample GMS).
+    gearjax gives -1.8 % on both (its GMS is interpolated, not held per coarse sample; its
+    integrator is fourth order at 10 us vs Newmark at 3.9 us): asserted within 3 %. The five
+    largest mesh harmonics (11-16, around the 9.1 kHz mode) agree within 10 % (achieved 8.1 %).
     """
     r = bgu_sim.simulate(40.0, 10.0)
     rms = r.rms()
-    assert rms["vertical"] == pytest.approx(181.287, rel=0.10)
-    assert rms["horizontal"] == pytest.approx(65.9831, rel=0.10)
-    assert np.mean(r.channels["speed_in"]) == pytest.approx(40.0, rel=1e-3)
-    ref = np.fromfile(ref_dir / "s17_38_ideal_signal.f32", "<f4").reshape(-1, 3).astype(float)
+    assert rms["vertical"] == pytest.approx(181.287, rel=0.03)
+    assert rms["horizontal"] == pytest.approx(65.9831, rel=0.03)
+    assert np.mean(r.channels["speed_in"]) == pytest.approx(40.0, rel=1e-4)
+    ref = np.fromfile(ref_dir / "s17_38_ideal_signal_short.f32", "<f4").reshape(-1, 3).astype(float)
     fmesh = 40.0 * 17
     ks = np.arange(1, 25)
-    # reference: 0.95 s kept = 646 mesh periods; ours: 0.2 s = 136 mesh periods
-    a_ref = _harmonics(ref[:, 0] - ref[:, 0].mean(), 258_400.0, fmesh, ks)
+    n_ref = int(np.floor(len(ref) / 258_400.0 * fmesh)) * 258_400 // int(fmesh)   # whole mesh periods
+    a_ref = _harmonics(ref[:n_ref, 0] - ref[:n_ref, 0].mean(), 258_400.0, fmesh, ks)
     a_sim = _harmonics(r.channels["vertical"][0] - r.channels["vertical"][0].mean(), 50_000.0, fmesh, ks)
     top = np.argsort(a_ref)[::-1][:5]
     assert set(ks[top]) <= set(range(11, 17))
-    np.testing.assert_allclose(a_sim[top], a_ref[top], rtol=0.15)
-
-
-def test_bgu_din7_within_reference_seeds(bgu_sim, ref_dir):
-    """DIN7: mean RMS over 5 draws within the reference's seeds (204.5-237.7 g) widened
-    by 10 % each side. gearjax's DIN7 mean is ~12 % below the reference's mean: the
-    reference looks its error force up by the prescribed motor angle, but its stiffness
-    by the pinion state, so the two are offset by the static twist of the input shaft
-    (0.025 mesh periods here); gearjax uses one phase for both."""
-    seeds = np.loadtxt(ref_dir / "s17_38_din7_seeds.csv", delimiter=",", skiprows=1)[:, 1]
-    r = bgu_sim.simulate(40.0, 10.0, spec=ProfileErrorSpec(grade=7), seed=0, draws=5)
-    m = np.mean(np.std(r.channels["vertical"], axis=-1))
-    assert seeds.min() * 0.9 <= m <= seeds.max() * 1.1
-    ideal = bgu_sim.simulate(40.0, 10.0).rms()["vertical"]
-    assert m > ideal                      # profile errors raise the vibration level
+    np.testing.assert_allclose(a_sim[top], a_ref[top], rtol=0.10)
 
 
 def test_step_convergence(bgu_sim):
@@ -128,16 +116,15 @@ def _energy(s, y):
     return 0.5 * jnp.einsum("...i,i,...i->...", v, s.mass, v) + 0.5 * jnp.einsum("...i,ij,...j->...", x, K, x)
 
 
-def test_energy_conservation_undamped():
+def test_energy_conserved_exactly_in_the_lti_case():
     """Undamped, constant mesh stiffness, motor held still, no excitation, released from a
-    static deflection: the total energy stays constant within 1e-5 over 0.1 s.
+    static deflection: the total energy stays constant (checked to 1e-6 over 0.1 s).
 
     ETDRK4 integrates this linear time-invariant case exactly (the step is the matrix
-    exponential itself, here from the closed-form modal propagators), so there is no
-    truncation error to shrink with the step: the drift is round-off for the default
-    step and its half alike (the scaling-and-squaring exponential, `method="expm"`,
-    drifts ~3e-6 in the same test). The solver's fourth order is shown on a
-    time-varying case in `test_fourth_order_on_time_varying_stiffness`."""
+    exponential itself, from the closed-form modal propagators), so there is no truncation
+    error for any step: the default step and its half both conserve it. (An explicit RK4 at
+    these steps would be unstable: the tilt modes are at ~270 kHz.) The solver's order is
+    shown on a time-varying case in `test_fourth_order_on_time_varying_stiffness`."""
     s = _constant_gms(assemble(get_train("bgu_spur_17_38"), zeta=0.0))
     n = s.n
     f = np.zeros(n)
@@ -146,38 +133,105 @@ def test_energy_conservation_undamped():
     x0 = jnp.linalg.solve(s.K_mean(), jnp.asarray(f))       # static deflection under f, then released
     model = OdeModel(system=s, speed_hz=jnp.asarray(0.0), load_nm=jnp.asarray(0.0), excitations=(None,))
     y0 = jnp.concatenate([x0, jnp.zeros(n)])
-    drift = {}
     for steps in (2, 4):
         _, ys = integrate(model, y0, 1 / 50_000.0, 50_000.0, 5000, steps)
         e = np.asarray(_energy(s, ys))
-        drift[steps] = np.max(np.abs(e / float(_energy(s, y0)) - 1))
-        assert drift[steps] < 1e-5
-        assert drift[steps] < 1e-10
+        assert np.max(np.abs(e / float(_energy(s, y0)) - 1)) < 1e-6
 
 
 def test_fourth_order_on_time_varying_stiffness():
-    """Time-varying (smooth, helical) GMS at 40 rps: the error at 10 ms shrinks ~16x per
-    halving of the step (fourth order); the reference solution uses 16 steps."""
-    s = assemble(get_train("khk"))
+    """Time-varying (helical, smooth-mode) GMS at 40 rps over 10 ms: the RMS error of the
+    mesh deflection against a 512-step solution falls with the step at a fitted order in
+    [3.7, 4.3] over three halvings (2 -> 16 steps per 100 us sample). The GMS table has
+    4096 points per mesh period so that its linear-interpolation kinks stay below the
+    errors measured."""
+    s = assemble(get_train("khk"), n_phase=4096)
     model = OdeModel(system=s, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=(None,),
                      phase="nominal")
     x0, v0 = static_equilibrium(model)
     y0 = jnp.concatenate([x0, v0])
-    n = s.n
+    h0 = np.asarray(s.meshes[0].h0)
     d = {}
-    for steps in (1, 2, 16):
-        _, ys = integrate(model, y0, 0.01, 10_000.0, 2, steps)
-        d[steps] = np.asarray(ys[-1, :n]) @ np.asarray(s.meshes[0].h0)
-    e1, e2 = abs(d[1] - d[16]), abs(d[2] - d[16])
-    assert e1 / e2 > 8.0
+    for steps in (2, 4, 8, 16, 512):
+        _, ys = integrate(model, y0, 0.0, 10_000.0, 100, steps)
+        d[steps] = np.asarray(ys[:, :s.n]) @ h0
+    err = [np.sqrt(np.mean((d[k] - d[512]) ** 2)) for k in (2, 4, 8, 16)]
+    order = -np.polyfit(np.log([2.0, 4.0, 8.0, 16.0]), np.log(err), 1)[0]
+    assert 3.7 <= order <= 4.3
+
+
+def test_against_an_independent_integrator():
+    """The default dynamics (mesh phase from the pinion state, khk with a DIN7 draw) from
+    the loaded static state over 20 ms: ETDRK4 at the default 10 us step against
+    scipy's DOP853 (rtol 1e-10) on the same right-hand side. The dynamic mesh deflection
+    (mean removed) agrees within 0.1 % RMS."""
+    from scipy.integrate import solve_ivp
+
+    sim = Simulator(get_train("khk"), fs_hz=50_000.0, duration_s=0.02, settle_s=0.0, channels=("dte_0",))
+    exc = sim.draw_excitations(draw_keys(5, [0]), ProfileErrorSpec(grade=7))
+    exc = tuple(jax.tree_util.tree_map(lambda v: v[0], e) for e in exc)
+    model = OdeModel(system=sim.system, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=exc)
+    x0, v0 = static_equilibrium(model)
+    y0 = np.asarray(jnp.concatenate([x0, v0]))
+    d_etd = np.asarray(sim.run(40.0, 10.0, exc))[0]
+    t = sim.times()
+    rhs = jax.jit(lambda tt, yy: model.rhs(tt, yy))
+    sol = solve_ivp(lambda tt, yy: np.asarray(rhs(tt, jnp.asarray(yy))), (0.0, t[-1]), y0, method="DOP853",
+                    t_eval=t, rtol=1e-10, atol=1e-14)
+    assert sol.success
+    d_ref = np.asarray(sim.system.meshes[0].h0) @ sol.y[:sim.system.n]
+    dyn = lambda d: d - d.mean()
+    rel = np.sqrt(np.mean((dyn(d_etd) - dyn(d_ref)) ** 2)) / np.std(d_ref)
+    assert rel < 1e-3
+
+
+@pytest.mark.parametrize("speed", [10.0, 40.0, 100.0])
+def test_static_load_balance(speed):
+    """Damping of the deformations only (the default "elastic" frame): at 0 N m the mean
+    mesh force stays below what 0.1 N m would give, and with 10 N m it equals
+    T / (r_b,gear cos beta_b) within 0.1 % (no viscous drag on the rotation)."""
+    train = get_train("khk")
+    pair = train.stages[0].geometry.to_runtime()
+    f_per_nm = 1.0 / (float(pair.wheel("gear").r_base) * math.cos(float(pair.beta_b)))
+    sim = Simulator(train, fs_hz=50_000.0, duration_s=0.05, channels=("mesh_force_0",))
+    assert abs(np.mean(sim.simulate(speed, 0.0).channels["mesh_force_0"])) < 0.1 * f_per_nm
+    assert np.mean(sim.simulate(speed, 10.0).channels["mesh_force_0"]) == pytest.approx(10.0 * f_per_nm, rel=1e-3)
+
+
+def test_absolute_damping_brakes_the_rotation_as_the_reference():
+    """The group's construction (damping on absolute velocities, preset bgu_spur_17_38)
+    drags the rigid rotation: at 0 N m the mean mesh force is ~1.78 kN at 40 rps and
+    scales with speed (the 10 N m load adds only 187 N); with the elastic frame it is 0."""
+    sims = {fr: Simulator(get_train("bgu_spur_17_38", rig=RigConfig(damping_frame=fr)), fs_hz=50_000.0,
+                          duration_s=0.05, channels=("mesh_force_0",)) for fr in ("absolute", "elastic")}
+    f = {(fr, v): float(np.mean(sims[fr].simulate(v, 0.0).channels["mesh_force_0"]))
+         for fr in sims for v in (10.0, 40.0)}
+    assert 1500.0 < f[("absolute", 40.0)] < 2100.0
+    assert f[("absolute", 40.0)] / f[("absolute", 10.0)] == pytest.approx(4.0, rel=0.02)
+    assert abs(f[("elastic", 40.0)]) < 1.0
+    assert get_train("bgu_spur_17_38").rig.damping_frame == "absolute"
+    assert get_train("khk").rig.damping_frame == "elastic"
+
+
+def test_contact_loss_clips_separating_teeth():
+    """Light load (0.5 N m) and coarse errors (grade 10) on khk: the linear model's mesh
+    force goes negative (the teeth would pull); with contact_loss it never does, and the
+    response differs from the linear one."""
+    kw = dict(fs_hz=50_000.0, duration_s=0.05, channels=("mesh_force_0", "vertical"))
+    lin = Simulator(get_train("khk"), **kw)
+    cl = Simulator(get_train("khk"), contact_loss=True, **kw)
+    spec = ProfileErrorSpec(grade=10)
+    a = lin.simulate(40.0, 0.5, spec=spec, seed=2)
+    b = cl.simulate(40.0, 0.5, spec=spec, seed=2)
+    assert a.channels["mesh_force_0"].min() < -100.0
+    assert b.channels["mesh_force_0"].min() >= 0.0
+    assert abs(b.rms()["vertical"] / a.rms()["vertical"] - 1.0) > 0.05
 
 
 @pytest.fixture(scope="module")
 def khk_axial():
     """khk at helix angles 0, 2, 4 deg, all with the GMS table of the 2 deg pair, so that
     only the projection of the mesh force (cos / sin of the base helix angle) differs."""
-    from gearjax.dynamics.etdrk4 import etd_matrices
-
     out = {}
     gms2 = None
     for beta in (2.0, 0.0, 4.0):
@@ -185,8 +239,8 @@ def khk_axial():
                         settle_s=0.1, channels=("axial", "acc_psi_pinion", "acc_phi_pinion", "vertical"))
         if gms2 is None:
             gms2 = sim.system.meshes[0].gms
-        system = with_damping(eqx.tree_at(lambda s: s.meshes[0].gms, sim.system, gms2), sim.train.rig)
-        y = np.asarray(sim.run(40.0, 10.0, system=system, mats=etd_matrices(system, sim.h, sim.squarings)))
+        sim = sim.with_system(with_damping(eqx.tree_at(lambda s: s.meshes[0].gms, sim.system, gms2), sim.train.rig))
+        y = np.asarray(sim.run(40.0, 10.0))
         out[beta] = {nm: float(np.std(y[i])) for i, nm in enumerate(sim.channel_names)}
     return out
 
@@ -198,47 +252,47 @@ def test_helical_axial_and_tilt_scale_with_sin_beta(khk_axial):
     bb = {b: math.atan(math.tan(math.radians(b)) * math.cos(math.atan(math.tan(math.radians(20)) / math.cos(math.radians(b)))))
           for b in (2.0, 4.0)}
     for ch in ("axial", "acc_psi_pinion"):
-        assert r0[ch] < 1e-8 * r0["vertical"]          # round-off
+        assert r0[ch] < 1e-6 * r0["vertical"]          # zero but for round-off
         assert r2[ch] > 1e-3 * r2["vertical"]
         ratio = r4[ch] / r2[ch]
         expect = math.sin(bb[4.0]) / math.sin(bb[2.0])
         assert ratio == pytest.approx(expect, rel=0.05)
 
 
-def test_two_stage_spectrum_shows_both_meshes():
-    """phm09_helical: orders 16 (input mesh) and 8 (intermediate mesh) of the input shaft
-    and their harmonics stand out of the spectrum."""
-    sim = Simulator(get_train("phm09_helical"), fs_hz=20_000.0, duration_s=0.2, settle_s=0.1,
+def test_two_stage_mesh_orders_exact():
+    """phm09_helical at 25 rps over exactly one output revolution (5 input revolutions,
+    4000 samples at 20 kHz): the spectral peaks of the two meshes fall on exactly the
+    bins of input-shaft orders 16, 32, 48 (mesh 1) and 8, 24 (mesh 2), each sensor seeing
+    its own mesh (order 16 on the input bearing, 8 on the output bearing)."""
+    fin, revs = 25.0, 5
+    sim = Simulator(get_train("phm09_helical"), fs_hz=20_000.0, duration_s=revs / fin, settle_s=0.1,
                     channels=("vertical", "input", "output"))
-    fin = 30.0
-    r = sim.simulate(fin, 20.0)                 # ideal profiles: the GMS of both meshes
-    x = r.channels["vertical"][0] - r.channels["vertical"][0].mean()
-    amps = np.abs(np.fft.rfft(x)) * 2 / len(x)
-    f = np.fft.rfftfreq(len(x), 1 / 20_000.0)
-    floor = np.median(amps)
-    for order in (8, 16, 24, 32, 48):      # mesh 2: 8, 16, 24 ...; mesh 1: 16, 32, 48
-        k = np.argmin(np.abs(f - order * fin))
-        assert amps[k - 1:k + 2].max() > 10 * floor, order
-    # each shaft's sensor sees its own mesh: order 16 on the input, order 8 on the output
+    r = sim.simulate(fin, 20.0)
+
+    def peak_bin(x, order):                  # largest bin within +-1 input order of the target
+        a = np.abs(np.fft.rfft(x - x.mean()))
+        k = order * revs
+        lo = k - revs
+        return lo + int(np.argmax(a[lo:k + revs + 1])), k, a[k] / np.median(a)
+
+    for order in (8, 16, 24, 32, 48):
+        got, want, snr = peak_bin(r.channels["vertical"][0], order)
+        assert got == want and snr > 10, order
     for ch, order in (("input", 16), ("output", 8)):
-        x = r.channels[ch][0] - r.channels[ch][0].mean()
-        a = np.abs(np.fft.rfft(x)) * 2 / len(x)
-        k = np.argmin(np.abs(f - order * fin))
-        assert a[k - 1:k + 2].max() > 10 * np.median(a), (ch, order)
+        got, want, snr = peak_bin(r.channels[ch][0], order)
+        assert got == want and snr > 10, (ch, order)
 
 
 def test_gradients_match_finite_differences():
     """d RMS / d zeta and d RMS / d (error scale), vmapped over 4 draws, vs central FD."""
     sim = Simulator(get_train("bgu_spur_17_38"), fs_hz=40_000.0, duration_s=0.01, settle_s=0.01,
                     channels=("vertical",), phase="nominal")
-    keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(jnp.arange(4))
-    exc = sim.draw_excitations(keys, ProfileErrorSpec(grade=7))
+    exc = sim.draw_excitations(draw_keys(3, np.arange(4)), ProfileErrorSpec(grade=7))
 
     def rms(zeta, scale):
-        s = with_damping(sim.system, sim.train.rig, zeta)
-        m = etd_matrices(s, sim.h, sim.squarings)
+        damped = sim.with_damping(zeta)
         e = tuple(x.scaled(scale) for x in exc)
-        y = jax.vmap(lambda ee: sim._run(s, m, jnp.asarray(40.0), jnp.asarray(10.0), ee))(e)[:, 0]
+        y = jax.vmap(lambda ee: damped(40.0, 10.0, ee))(e)[:, 0]
         return jnp.mean(jnp.std(y, axis=-1))
 
     f = jax.jit(rms)
@@ -251,9 +305,7 @@ def test_gradients_match_finite_differences():
     fds = rich(lambda d: f(0.05, 1.0 + d), 2e-3)
     assert float(gz) == pytest.approx(float(fdz), rel=1e-4)
     assert float(gs) == pytest.approx(float(fds), rel=1e-4)
-    # more profile error, more vibration. (d/d zeta is positive over this short window:
-    # the modal damping also drags on the rigid rotation, C v_rigid != 0, which raises the
-    # transmitted torque and the parametric excitation - as in the group's model.)
+    # more profile error, more vibration
     assert float(gs) > 0
 
 

@@ -18,6 +18,8 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
         slice_width_um: Optional[float] = typer.Option(None, "--slice-width-um",
                                                        help="Slice width of paper mode [um] (default 15)."),
         n_points: int = typer.Option(512, "--n-points", help="Points over one mesh cycle."),
+        load_nm: Optional[float] = typer.Option(None, "--load-nm",
+                                                help="Torque on the gear [N m] (crowned pairs: loaded GMS)."),
         out: Optional[Path] = typer.Option(None, "--out", help="CSV file for the curve."),
         plot: Optional[Path] = typer.Option(None, "--plot", help="PNG figure."),
         as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
@@ -30,15 +32,17 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
 
     cfg = get_preset(preset, stage, **geometry.fields())
     _checks.integer("n_points", n_points, 16, 1_000_000)
+    if load_nm is not None and cfg.crowning_um == 0:
+        raise ValueError("--load-nm applies to crowned pairs only (--crowning-um > 0): the GMS does not depend on it")
     opts = gms_options_for(preset, mode=mode, slice_width_um=slice_width_um)
     opts.check_against(cfg)
     for path, flag in ((out, "--out"), (plot, "--plot")):
         if path is not None:
             check_output_path(path, flag)
-    tau, k = gms_cycle(cfg, opts, n_points)
+    tau, k = gms_cycle(cfg, opts, n_points, load_nm=load_nm)
     tau, k = np.asarray(tau), np.asarray(k)
     res = {"preset": preset, "stage": stage, "mode": opts.mode, "slice_width_um": opts.slice_width_um,
-           "n_points": n_points, "gms_min_N_per_m": float(k.min()), "gms_max_N_per_m": float(k.max()),
+           "n_points": n_points, "crowning_um": cfg.crowning_um, "load_nm": load_nm, "gms_min_N_per_m": float(k.min()), "gms_max_N_per_m": float(k.max()),
            "gms_mean_N_per_m": float(k.mean()),
            "gms_mean_per_width_N_per_mm_um": float(k.mean()) * 1e-6 / cfg.face_width_mm,
            "total_contact_ratio": cfg.summary()["total_contact_ratio"]}

@@ -3,7 +3,7 @@ elements: rigid wheels, bearings, torsional shafts, a motor, a brake and meshes.
 
 DOF order: `train.py`.
 
-Mesh projection (model notes Sec. 1, generalised): the mesh compression along the
+Mesh projection (the group's spur model's, arXiv:2410.05073, generalised to helical gears): the mesh compression along the
 contact normal at axial position z of the face is delta(z) = h0 . x + z h1 . x with
     h0 = cos(b_b)[sin(a)(x_g - x_p) + cos(a)(y_g - y_p) + R_bg th_g + R_bp th_p]
          + sin(b_b)[(z_g - z_p) + R_pg psi_g + R_pp psi_p]
@@ -22,7 +22,9 @@ Contact force F_c = k_m(tau) (delta + e): e is the combined profile deviation
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from typing import Optional
 
 import equinox as eqx
 import jax
@@ -30,7 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..mesh.geometry import GearPairConfig
-from ..mesh.stiffness import gms_cycle
+from ..mesh.crowning import CrownedMesh, crowned_mesh, loaded_mesh
+from ..mesh.stiffness import default_n_pairs, gms_cycle, n_slices_for, stiffness_table
 from .._interp import periodic_interp
 from .train import WHEEL_DOFS, RigConfig, TrainConfig
 
@@ -50,10 +53,30 @@ class MeshData(eqx.Module):
     teeth_driven: float = eqx.field(static=True)
     phase_sign: float = eqx.field(static=True, default=1.0)   # driver's sense of rotation
     speed_ratio: float = eqx.field(static=True, default=1.0)  # |driver speed| / input speed
+    force_per_nm: float = eqx.field(static=True, default=0.0)  # static mesh force per N m of brake torque [N]
+    crown: Optional[CrownedMesh] = None      # crowned meshes: the loaded GMS is solved per load
+    offset: Optional[jnp.ndarray] = None     # (n_phase,) loaded-contact force offset e_c [N] (crowning)
+    k_lin: Optional[jnp.ndarray] = None      # mean stiffness of the linear split, when gms is a loaded table
 
     @property
     def k_mean(self):
-        return jnp.mean(self.gms)
+        """Mean stiffness [N/m] in the linear operator (the unloaded GMS's mean)."""
+        return jnp.mean(self.gms) if self.k_lin is None else self.k_lin
+
+    def force_offset(self, tau):
+        """Loaded-contact force offset e_c(tau) [N] (0 without crowning)."""
+        if self.offset is None:
+            return 0.0
+        return periodic_interp(self.offset, jnp.mod(tau, 1.0) * self.offset.shape[-1])
+
+    def at_load(self, load_nm) -> "MeshData":
+        """This mesh under the static brake torque load_nm [N m] (traceable): a crowned mesh
+        gets its loaded GMS and force offset (`gearjax.mesh.crowning`); others are unchanged."""
+        if self.crown is None:
+            return self
+        k_l, e_c = loaded_mesh(self.crown, self.force_per_nm * load_nm, self.gms)
+        return eqx.tree_at(lambda m: (m.gms, m.offset, m.k_lin), self, (k_l, e_c, jnp.mean(self.gms)),
+                           is_leaf=lambda x: x is None)
 
     def phase(self, x):
         """Mesh phase tau (mesh periods since a pair engaged) from the driver's rotation
@@ -90,10 +113,17 @@ class System(eqx.Module):
     modal_omega: jnp.ndarray = None  # (n,) natural angular frequencies of (K_mean, M) [rad/s]
     modal_phi: jnp.ndarray = None    # (n, n) mass-normalised mode shapes (columns)
     modal_c: jnp.ndarray = None      # (n,) modal damping 2 zeta_i w_i [1/s] (C = M Phi diag(c) Phi^T M)
+    damping_frame: str = eqx.field(static=True, default="elastic")   # RigConfig.damping_frame
 
     @property
     def n(self):
         return self.mass.shape[-1]
+
+    def at_load(self, load_nm) -> "System":
+        """The system under the static brake torque load_nm [N m] (crowned meshes' loaded GMS)."""
+        if all(m.crown is None for m in self.meshes):
+            return self
+        return eqx.tree_at(lambda s: s.meshes, self, tuple(m.at_load(load_nm) for m in self.meshes))
 
     def K_mean(self):
         """Cycle-averaged stiffness matrix (used for modal damping and frequencies)."""
@@ -220,18 +250,37 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None) -> System:
     meshes = []
     for (p, g), st in zip(train.mesh_wheels(), train.stages):
         h0, h1 = _mesh_vectors(names, p, g, st.geometry, float(np.sign(ratio[ix("theta", p)])))
-        _, gms = gms_cycle(st.geometry, st.gms, n_phase)
-        meshes.append(MeshData(h0=jnp.asarray(h0), h1=jnp.asarray(h1),
+        _, gms = gms_cycle(st.geometry.replace(crowning_um=0.0), st.gms, n_phase)   # unloaded GMS
+        crown = None
+        if st.geometry.crowning_um > 0:
+            pair = st.geometry.to_runtime()
+            crown = crowned_mesh(pair, stiffness_table(pair, st.gms), st.gms,
+                                 default_n_pairs(float(pair.eps_gamma)) + 1, n_slices_for(st.geometry, st.gms))
+        meshes.append(MeshData(h0=jnp.asarray(h0), h1=jnp.asarray(h1), crown=crown,
                                ez2=jnp.asarray((st.geometry.face_width_mm * 1e-3) ** 2 / 12.0),
                                gms=jnp.asarray(gms), phase_dof=ix("theta", p),
                                teeth_driver=float(st.geometry.teeth_pinion),
                                teeth_driven=float(st.geometry.teeth_gear),
                                phase_sign=float(np.sign(ratio[ix("theta", p)])),
                                speed_ratio=float(abs(ratio[ix("theta", p)]))))
+    meshes = _with_static_forces(meshes, K0, pin, bdof, ratio)
     sys_ = System(mass=jnp.asarray(mass), K0=jnp.asarray(K0), C=jnp.zeros((n, n)),
                   meshes=tuple(meshes), motor_dof=pin, motor_k=jnp.asarray(k_in), brake_dof=bdof,
                   dof_names=names, wheel_names=train.wheel_names, speed_ratio=jnp.asarray(ratio))
     return with_damping(sys_, rig, zeta)
+
+
+def _with_static_forces(meshes, K0, motor_dof, brake_dof, ratio):
+    """Set each mesh's static force per N m of brake torque: the mean-stiffness static
+    deflection under a unit brake torque (motor angle held), projected on the mesh."""
+    K = np.asarray(K0).copy()
+    for m in meshes:
+        h0, h1 = np.asarray(m.h0), np.asarray(m.h1)
+        K += float(m.k_mean) * (np.outer(h0, h0) + float(m.ez2) * np.outer(h1, h1))
+    f = np.zeros(K.shape[0])
+    f[brake_dof] = -np.sign(ratio[brake_dof])
+    x = np.linalg.solve(K, f)
+    return [dataclasses.replace(m, force_per_nm=float(float(m.k_mean) * (np.asarray(m.h0) @ x))) for m in meshes]
 
 
 def modal_basis(M, K):
@@ -257,5 +306,6 @@ def with_damping(system: System, rig: RigConfig, zeta=None) -> System:
         c = rig.rayleigh_alpha + rig.rayleigh_beta * w**2
     MPhi = system.mass[:, None] * Phi
     C = (MPhi * c) @ MPhi.T
-    return eqx.tree_at(lambda s: (s.C, s.modal_omega, s.modal_phi, s.modal_c), system, (C, w, Phi, c),
-                       is_leaf=lambda x: x is None)
+    system = eqx.tree_at(lambda s: (s.C, s.modal_omega, s.modal_phi, s.modal_c), system, (C, w, Phi, c),
+                         is_leaf=lambda x: x is None)
+    return dataclasses.replace(system, damping_frame=rig.damping_frame)

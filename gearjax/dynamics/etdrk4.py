@@ -14,7 +14,8 @@ The system is split as y' = L y + N(t, y), y = [x, v]:
 stiff systems", J. Comput. Phys. 176: fourth-order exponential Runge-Kutta), with the
 phi-functions from one augmented matrix exponential (Al-Mohy & Higham 2011, Thm. 2.1).
 Fixed steps aligned with the output sampling (`StepTo`) keep gradients exact (the
-`ConstantStepSize` + `SaveAt(ts)` issue of model notes Sec. 4 does not arise).
+`ConstantStepSize` + `SaveAt(ts)` combination, whose reverse-mode gradients were 1-2 %
+off finite differences with diffrax 0.7.2, is avoided).
 """
 from __future__ import annotations
 
@@ -33,8 +34,9 @@ __all__ = ["ETDRK4", "ETDMatrices", "etd_matrices", "modal_etd_matrices", "integ
 
 
 class ETDMatrices(eqx.Module):
-    """Constant propagators of the linear part for a step h (shared by a batch)."""
+    """Constant propagators of the linear part for the step h [s] (shared by a batch)."""
 
+    h: float = eqx.field(static=True)   # the step the propagators are exact for [s]
     E: jnp.ndarray      # e^{Lh} (2n, 2n)
     E2: jnp.ndarray     # e^{Lh/2}
     Q: jnp.ndarray      # (h/2) phi1(Lh/2) restricted to forces: (2n, n), includes M^-1
@@ -183,7 +185,7 @@ def modal_etd_matrices(system: System, h) -> ETDMatrices:
     f1 = comb(p1, tuple(-3 * v for v in p2), tuple(4 * v for v in p3))
     f2 = tuple(2 * (x - 2 * y) for x, y in zip(p2, p3))
     f3 = tuple(4 * y - x for x, y in zip(p2, p3))
-    return ETDMatrices(E=E, E2=E2, Q=force(q1, 0.5 * h), f1=force(f1, h), f2=force(f2, h), f3=force(f3, h))
+    return ETDMatrices(h=float(h), E=E, E2=E2, Q=force(q1, 0.5 * h), f1=force(f1, h), f2=force(f2, h), f3=force(f3, h))
 
 
 def etd_matrices(system: System, h, squarings: Optional[tuple] = None, method: Optional[str] = None) -> ETDMatrices:
@@ -204,7 +206,7 @@ def etd_matrices(system: System, h, squarings: Optional[tuple] = None, method: O
     E2, q1 = _phis(L * (h / 2), 1, sq[1])
     Mi = 1.0 / system.mass
     force = lambda A: A[:, n:] * Mi[None, :]       # N = [0; M^-1 g]
-    return ETDMatrices(E=E, E2=E2, Q=force(0.5 * h * q1), f1=force(h * (p1 - 3 * p2 + 4 * p3)),
+    return ETDMatrices(h=float(h), E=E, E2=E2, Q=force(0.5 * h * q1), f1=force(h * (p1 - 3 * p2 + 4 * p3)),
                        f2=force(2 * h * (p2 - 2 * p3)), f3=force(h * (4 * p3 - p2)))
 
 
@@ -266,6 +268,9 @@ def integrate(model: OdeModel, y0, t_start: float, fs: float, n_out: int, steps_
     t_out = grid[n_lead * steps_per_sample::steps_per_sample]
     if solver is None:
         mats = etd_matrices(model.system, h) if mats is None else mats
+        if abs(mats.h / h - 1.0) > 1e-12:
+            raise ValueError(f"mats were built for the step h = {mats.h:g} s, but this grid steps "
+                             f"h = {h:g} s (fs = {fs:g} Hz, {steps_per_sample} steps per sample)")
         solver = ETDRK4(mats=mats)
         term = diffrax.ODETerm(model.g)
     else:

@@ -23,12 +23,14 @@ class PeriodicForce(eqx.Module):
 
     values: jnp.ndarray                       # (period * n_per_mesh,)
     n_per_mesh: int = eqx.field(static=True)
+    lookup: str = eqx.field(static=True, default="mesh")   # phase it is looked up by (OdeModel)
 
     @staticmethod
     def from_excitation(exc, n_per_mesh: int = 128) -> "PeriodicForce":
-        """Tabulate a `MeshExcitation` (works under vmap)."""
+        """Tabulate a `MeshExcitation` (works under vmap); keeps its lookup phase."""
         tau = jnp.arange(exc.hunting_period * n_per_mesh, dtype=jnp.float64) / n_per_mesh
-        return PeriodicForce(values=exc.force(tau), n_per_mesh=n_per_mesh)
+        return PeriodicForce(values=exc.force(tau), n_per_mesh=n_per_mesh,
+                             lookup=getattr(exc, "lookup", "mesh"))
 
     def scaled(self, s):
         """The same table multiplied by s (scalar or (B,) per draw)."""
@@ -43,7 +45,10 @@ class OdeModel(eqx.Module):
     """The time-varying part of the model: drive, load and mesh forces.
 
     speed_hz: input speed [rps]; load_nm: brake torque [N m]; excitations: one per
-    mesh, each a callable tau -> sum_n k_n e_n [N] (None = ideal profile);
+    mesh, each an object with .force(tau) -> sum_n k_n e_n [N] (None = ideal profile),
+    looked up by the mesh phase of the stiffness, or, when its `lookup` attribute is
+    "nominal", by the nominal phase of the motor angle (the group's model's convention
+    for the error force: `gearjax.mesh.deviations.DeviationConventions`);
     contact_loss: clip the mesh force at 0 when the teeth separate.
     phase: "state" (the mesh phase follows the driver's rotation state: K(x), as the
     paper's model) or "nominal" (it follows the rigid-body rotation of the motor angle:
@@ -64,10 +69,14 @@ class OdeModel(eqx.Module):
         return 2.0 * jnp.pi * self.speed_hz * t
 
     def external(self, t):
-        """Motor torque k_in theta_m on the pinion, brake torque opposing its rotation."""
+        """Motor torque k_in theta_m on the pinion, brake torque opposing its rotation, and,
+        with damping_frame "elastic", C v_nominal: the damping then acts on v - v_nominal,
+        the velocity relative to the rigid rotation (v_nominal = 2 pi n_in r)."""
         s = self.system
         f = jnp.zeros(s.n)
         f = f.at[s.motor_dof].add(s.motor_k * self.motor_angle(t))
+        if s.damping_frame == "elastic":
+            f = f + s.C @ (2.0 * jnp.pi * self.speed_hz * s.speed_ratio)
         sign = jnp.sign(s.speed_ratio[s.brake_dof])
         f = f.at[s.brake_dof].add(-sign * self.load_nm)
         return f if self.forcing is None else f + self.forcing(t)
@@ -75,6 +84,17 @@ class OdeModel(eqx.Module):
     def excitation(self, j, tau):
         e = self.excitations[j]
         return 0.0 if e is None else e.force(tau)
+
+    def excitation_phase(self, j, tau, t):
+        """The phase excitation j is looked up by: the mesh phase tau of the stiffness
+        (physical: the deviation belongs to the contact whose stiffness acts), or, for an
+        excitation whose `lookup` is "nominal", the nominal phase at time t (as the group's
+        model, which looks its error force up by the prescribed input angle while its
+        stiffness follows the pinion's state; the two differ by the input shaft's twist)."""
+        e = self.excitations[j]
+        if e is None or getattr(e, "lookup", "mesh") != "nominal":
+            return tau
+        return self.system.meshes[j].nominal_phase(self.motor_angle(t))
 
     def mesh_forces(self, x, t):
         """Total generalised mesh force and, per mesh, (k_m, delta, F_c)."""
@@ -84,7 +104,7 @@ class OdeModel(eqx.Module):
             tau = m.phase(x) if self.phase == "state" else m.nominal_phase(self.motor_angle(t))
             k = m.stiffness(tau)
             d = m.h0 @ x
-            Fc = k * d + self.excitation(j, tau)
+            Fc = k * d + self.excitation(j, self.excitation_phase(j, tau, t)) + m.force_offset(tau)
             if self.contact_loss:
                 Fc = jnp.maximum(Fc, 0.0)
             total = total - Fc * m.h0 - k * m.ez2 * (m.h1 @ x) * m.h1
@@ -119,6 +139,7 @@ def static_equilibrium(model: OdeModel, t0=0.0):
     for j, m in enumerate(s.meshes):
         tau0 = jnp.asarray(0.0)
         K = K + m.stiffness(tau0) * m.structure()
-        f = f - model.excitation(j, tau0) * m.h0
+        f = f - (model.excitation(j, model.excitation_phase(j, tau0, jnp.asarray(t0, jnp.float64)))
+                 + m.force_offset(tau0)) * m.h0
     x0 = jnp.linalg.solve(K, f)
     return x0, v0

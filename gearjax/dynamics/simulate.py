@@ -226,7 +226,11 @@ class Simulator(eqx.Module):
     # ---------------------------------------------------------------- variants
     def with_damping(self, zeta) -> "Simulator":
         """The same simulator with modal damping zeta (traceable; exact gradients)."""
-        system = with_damping(self.system, self.train.rig, zeta)
+        return self.with_system(with_damping(self.system, self.train.rig, zeta))
+
+    def with_system(self, system: System) -> "Simulator":
+        """The same simulator on another assembled system of the same shapes (e.g. another
+        GMS table or damping); the propagators are recomputed for it (traceable)."""
         mats = etd_matrices(system, self.h, self.squarings)
         return eqx.tree_at(lambda s: (s.system, s.mats), self, (system, mats))
 
@@ -267,7 +271,7 @@ class Simulator(eqx.Module):
         speed_rps [rps] and load_nm [N m]: scalars (validated by `simulate`, not here);
         excitations: one per stage (a `MeshExcitation` or `PeriodicForce`), or None for
         ideal gears."""
-        system = self.system
+        system = self.system.at_load(load_nm)
         exc = excitations if excitations is not None else (None,) * len(system.meshes)
         model = OdeModel(system=system, speed_hz=jnp.asarray(speed_rps, jnp.float64),
                          load_nm=jnp.asarray(load_nm, jnp.float64), excitations=tuple(exc),

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from .. import _checks
+
 from ..mesh.geometry import GearPairConfig
 from ..mesh.stiffness import GMSOptions
 
@@ -26,7 +28,19 @@ WHEEL_DOFS = ("x", "y", "z", "theta", "phi", "psi")
 class RigConfig:
     """Test-rig parameters (SI units unless the name says otherwise).
 
-    Defaults are those of the group's public model (shared/reference/bgu-spur/README.md).
+    Defaults are those of the group's public spur model (arXiv:2410.05073; its values are
+    listed in tests/data/bgu-spur/README.md).
+
+    damping: "modal" (ratio `zeta` per mode of the cycle-averaged system) or "rayleigh"
+        (alpha M + beta K). damping_frame: what the damping acts on.
+        "elastic" (default, physical): the velocity relative to the nominal rigid rotation
+        (the motor-driven rotation theta_m(t) r), i.e. the deformation rates only; in
+        steady rigid rotation it exerts no force. With Rayleigh stiffness damping this is
+        exactly beta times the rate of every spring's deformation (mesh, bearings, shaft
+        twists, the input shaft's twist relative to the motor).
+        "absolute": the absolute velocities, as the group's spur model does; it then acts
+        as a viscous brake proportional to speed (1.8 kN of mean mesh force at 40 rps and
+        0 N m on the spur rig), used by the `bgu_spur_17_38` preset to reproduce it.
     """
 
     bearing_stiffness_n_per_m: float = 1.9e8
@@ -40,6 +54,7 @@ class RigConfig:
     zeta: float | tuple = 0.05
     rayleigh_alpha: float = 0.0
     rayleigh_beta: float = 0.0
+    damping_frame: str = "elastic"
 
     def __post_init__(self):
         for name in ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad", "shaft_radius_mm",
@@ -48,8 +63,8 @@ class RigConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r} is outside its valid range (0, inf)")
-        if self.damping not in ("modal", "rayleigh"):
-            raise ValueError(f"damping = {self.damping!r} must be 'modal' or 'rayleigh'")
+        _checks.choice("damping", self.damping, ("modal", "rayleigh"))
+        _checks.choice("damping_frame", self.damping_frame, ("elastic", "absolute"))
         z = np.atleast_1d(np.asarray(self.zeta, dtype=float))
         if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
             raise ValueError(f"zeta = {self.zeta!r} is outside its valid range [0, 1)")

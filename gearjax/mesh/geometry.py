@@ -64,7 +64,8 @@ class GearPairConfig:
     tip_relief_depth_um : half-thickness removed at the tip [um] ("removal"), or, with
         tip_relief_convention "bgu", the drop from the relief edge to the tip (the group's
         public model, where 1 mm x 1 mm removes about 0.45 mm at a module-3 tip).
-    crowning_um : lead crowning height at each face end [um] (0 = none).
+    crowning_um : parabolic lead crowning height C_b at each face end, both wheels [um]
+        (0 = none); makes the GMS load-dependent (`gearjax.mesh.crowning`).
     youngs_modulus_gpa, poisson_ratio, density_kg_m3 : material (both wheels).
     mass_*_kg, polar_inertia_*_kgm2, tilt_inertia_*_kgm2 : overrides of the
         disc formulas (None = computed).

@@ -359,13 +359,21 @@ def n_slices_for(cfg: GearPairConfig, options: GMSOptions) -> Optional[int]:
     return options.method.n_slices(cfg.face_width_mm)
 
 
-def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points: int = 512):
+def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points: int = 512,
+              load_nm: Optional[float] = None):
     """GMS over one mesh cycle for a config: returns (tau (n,), gms (n,) [N/m]).
 
-    Validates the options against the geometry before any computation.
+    load_nm: torque on the driven gear [N m]; required when the pair is crowned
+    (`crowning_um` > 0: the loaded GMS of `gearjax.mesh.crowning` then depends on the
+    load), ignored otherwise. Validates everything before any computation.
     """
     options.check_against(cfg)
     n_points = _checks.integer("n_points", n_points, 2, 10_000_000)
+    crowned = cfg.crowning_um > 0
+    if crowned:
+        if load_nm is None:
+            raise ValueError(f"load_nm is required: crowning_um = {cfg.crowning_um:g} makes the GMS depend on the load")
+        load_nm = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
     pair = cfg.to_runtime()
     n_pairs = default_n_pairs(float(pair.eps_gamma)) + 1
     n_slices = n_slices_for(cfg, options)
@@ -375,7 +383,19 @@ def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points:
                          f"[{cfg.face_width_mm * 1e3 / lim:.3g}, {cfg.face_width_mm * 1e3:g}] um for "
                          f"{n_points} points ({n_slices} slices would be evaluated per point and pair)")
     tau = jnp.arange(n_points) / n_points
-    return tau, _gms_jit(pair, tau, options, n_pairs, n_slices)
+    k = _gms_jit(pair, tau, options, n_pairs, n_slices)
+    if crowned:
+        from .crowning import crowned_mesh, loaded_mesh
+
+        force = load_nm / (float(pair.wheel("gear").r_base) * math.cos(float(pair.beta_b)))
+        cm = crowned_mesh(pair, _table_jit(pair, options), options, n_pairs, n_slices)
+        k, _ = eqx.filter_jit(loaded_mesh)(cm, force, k)
+    return tau, k
+
+
+@eqx.filter_jit
+def _table_jit(pair, options):
+    return stiffness_table(pair, options)
 
 
 @eqx.filter_jit
