@@ -122,8 +122,7 @@ def gms_options_for(name: str, mode: Optional[str] = None, slice_width_um: Optio
     kw = dict(preset(name).gms)
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if mode is not None or slice_width_um is not None:
-        kw["method"] = gms_method("smooth" if mode is None and slice_width_um is None else (mode or "paper"),
-                                  slice_width_um)
+        kw["method"] = gms_method("smooth" if mode is None else mode, slice_width_um)
     return GMSOptions(**kw)
 
 

@@ -27,6 +27,21 @@ __all__ = ["app", "main", "CLIError", "echo_json", "GeometryOverrides", "with_ge
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None, help="gearjax: differentiable helical-gear vibration simulator.")
 
+
+def _version(value: bool):
+    if value:
+        from .. import __version__
+
+        typer.echo(f"gearjax {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
+    """gearjax: differentiable helical-gear vibration simulator."""
+
+
 COMMAND_MODULES = ("info", "gms", "errors", "simulate", "dataset", "analyze", "calibrate", "demo")
 
 

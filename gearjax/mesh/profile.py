@@ -11,7 +11,7 @@ parameters.
   backlash, no profile shift; inv(a) = tan(a) - a).
 - Root fillet (when the root circle lies below the base circle): a circular arc tangent
   to the root circle on the tooth-space centre line that meets the involute at the base
-  circle (the construction of the group's public spur model, model notes Sec. 5). The
+  circle (the construction of the group's public spur model, arXiv:2410.05073). The
   tooth then spans the whole pitch at the root: theta_f = pi / z.
 - Parabolic tip relief: half-thickness reduced by depth * ((x - x_0) / L)^2 over the
   last L of height below the tip.
@@ -106,7 +106,7 @@ def tooth_profile(pair: GearPair, which: str) -> ToothProfile:
     xi_nf, yi_nf, _, _ = involute_point(pair, which, s_split + (s_tip - s_split) * t_inv**1.5)
     _, _, _, psi_rf = involute_point(pair, which, s_rf)
     # --- fillet arc: tangent to the root circle on the tooth-space centre line (polar
-    # angle pi/z), through the involute start B on the base circle (model notes Sec. 5).
+    # angle pi/z), through the involute start B on the base circle (as that model).
     psi_b = jnp.pi / (2.0 * w.z) + _inv(pair.alpha_t)
     B = jnp.stack([rb * jnp.cos(psi_b), rb * jnp.sin(psi_b)])
     rf_safe = jnp.where(has_fillet, rf, 0.9 * rb)

@@ -4,9 +4,10 @@ Sources (`source=`):
 
 - ``"bgu"`` (default): the per-grade vectors of the group's public spur model
   (genSurfQualityErrs, labelled there "DIN 3962", grades 1-12; grade 0 = no errors),
-  transcribed in shared/notes/model-notes.md Sec. 3 and refdigest.md Sec. 6. They do not
-  depend on module or diameter. The notes warn that the f_Ha / f_f labels may be
-  swapped relative to DIN 3962-1; we keep the model's labels.
+  read from that public library (PHM laboratory, Ben-Gurion University; Matania et al.,
+  arXiv:2410.05073). They do not depend on module or diameter. Their f_Ha / f_f labels
+  may be swapped relative to DIN 3962-1 (whose module 1-2 mm table reads f_f = 1, 1.5, 2,
+  3, 4.5, 6 and f_Ha = 1, 1.5, 2, 3, 4, 5 um for Q1-Q6); we keep the model's labels.
 - ``"iso1328-2013"``: ISO 1328-1:2013, Sec. 5.3 formulae, flank tolerance classes
   A = 1..11, evaluated at the actual normal module and reference diameter.
 - ``"iso1328-1995"``: ISO 1328-1:1995, accuracy grades Q = 0..12, formulae evaluated at
@@ -30,7 +31,7 @@ __all__ = ["ProfileTolerances", "profile_tolerances", "SOURCES", "BGU_F_HA_UM", 
 SOURCES = ("bgu", "iso1328-2013", "iso1328-1995")
 
 # Group's public spur model (genSurfQualityErrs), index = grade - 1, grades 1..12 [um].
-# Source: model-notes.md Sec. 3 / refdigest.md Sec. 6 ("DIN 3962" labels of that model).
+# Source: the group's public spur-gear library (arXiv:2410.05073), "DIN 3962" labels of that model.
 BGU_F_HA_UM = (1.0, 1.5, 2.0, 3.0, 4.5, 6.0, 9.0, 12.0, 18.0, 28.0, 45.0, 71.0)
 BGU_F_F_UM = (1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 11.0, 16.0, 22.0, 36.0, 56.0, 90.0)
 # noise coefficient c = [2, 4, ..., 230] / 100 um (same source), uniform on [-c, c].
@@ -74,7 +75,7 @@ class ProfileTolerances:
 
 
 def iso_round(v: float) -> float:
-    """Rounding rule of ISO 1328-1:2013 and ISO 1328-1:1995 (as in model-notes Sec. 3):
+    """Rounding rule of ISO 1328-1:2013 and ISO 1328-1:1995 :
     above 10 um to the integer, 5 to 10 um to 0.5 um, under 5 um to 0.1 um (halves up)."""
     q = 1.0 if v > 10.0 else (0.5 if v >= 5.0 else 0.1)
     return round(math.floor(v / q + 0.5 + 1e-9) * q, 1)
