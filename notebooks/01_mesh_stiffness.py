@@ -27,9 +27,7 @@
 # `GEARJAX_FIG_DIR=<dir>` to save every figure as PNG (used by `scripts/reproduce_paper.py`).
 
 # %%
-import os
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -41,14 +39,7 @@ from gearjax.mesh.excitation import paper_slices, table_for
 from gearjax.presets import get_preset
 from gearjax.mesh.stiffness import GMSOptions, PaperGMS, mesh_stiffness, n_slices_for, single_pair_stiffness
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

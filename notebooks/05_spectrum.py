@@ -32,7 +32,6 @@
 
 # %%
 import json
-import os
 import time
 from pathlib import Path
 
@@ -46,14 +45,7 @@ from gearjax.plots.signals import plot_order_spectrum
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()
@@ -137,14 +129,9 @@ a_p_mesh = S.mesh_harmonic_amplitudes(o_p, a_p, 40, 4, search_width=0.5)[1][:, 0
 print(f"phm09 simulated: {nrev_p} input revolutions; amplitudes at output orders 40, 80, 120, 160: "
       + ", ".join(f"{v:.2e}" for v in a_p_mesh) + " g")
 
-candidates = [os.environ.get("GEARJAX_PHM09_DIR"),
-              Path(gearjax.__file__).resolve().parents[1] / "shared" / "data" / "phm09-helical1",
-              "/work/shared/data/phm09-helical1"]
-rec = None
-for c in candidates:
-    if c and (Path(c) / "helical 1_30hz_High_1.zip").is_file():
-        rec = Path(c) / "helical 1_30hz_High_1.zip"
-        break
+from gearjax._notebook import phm09_dir  # noqa: E402
+
+rec = None if phm09_dir() is None else phm09_dir() / "helical 1_30hz_High_1.zip"
 if rec is None:
     print("PHM09 records not found (set GEARJAX_PHM09_DIR): skipping the measured spectrum")
     meas = None

@@ -137,7 +137,9 @@ def test_30hz_high_speed_and_rms(run30):
     assert ds["input"].values.mean() == pytest.approx(2.1543, rel=1e-3)   # electrical offset
 
 
-def test_csv_row_matches_recomputation(run30, table):
+def test_stored_table_is_fresh(run30, table):
+    """gearjax/data/phm09_measured.csv is what `scripts/make_phm09_table.py` computes now
+    (a freshness check of the shipped table against the loader and summary code)."""
     want = pd.DataFrame(phm09.summarise_run(run30))
     got = table[table["run"] == RUN].reset_index(drop=True)
     assert list(got["channel"]) == ["input", "output"]

@@ -145,21 +145,20 @@ def test_helix_zero_is_spur_in_both_modes():
 
 
 def test_convergence_paper_and_smooth():
-    """Sec. 3.2: paper-mode error under 1 % at 15 um and falling as the slice shrinks;
-    smooth mode under 0.1 % with >= 50x fewer evaluation points than 15 um slices."""
+    """Sec. 3.2: paper-mode error under 1 % at 15 um, falling at least as fast as first
+    order in the slice width (a Riemann sum of Table-1 slices: ratio of errors >= 0.7 x
+    ratio of widths per refinement); smooth mode under 0.1 % with a 17-point k' table."""
     cfg = get_preset("khk")
     fine = dict(n_table=4097)
     _, ref = gms_cycle(cfg, GMSOptions(**fine), 256)
     ref = np.asarray(ref)
     err = lambda k: np.max(np.abs(np.asarray(k) - ref)) / ref.mean()
-    errs = [err(gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=w), **fine), 256)[1])
-            for w in (1000.0, 100.0, 15.0)]
+    widths = (1000.0, 100.0, 15.0)
+    errs = [err(gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=w), **fine), 256)[1]) for w in widths]
     assert errs[2] < 0.01
-    assert errs[0] > errs[1] > errs[2]
-    n_smooth = 17                                   # k' evaluations along the profile
-    n_paper = int(cfg.face_width_mm * 1e3 / 15.0)   # slices at 15 um
-    assert n_paper / n_smooth >= 50
-    assert err(gms_cycle(cfg, GMSOptions(n_table=n_smooth), 256)[1]) < 1e-3
+    for i in range(2):
+        assert errs[i] / errs[i + 1] >= 0.7 * widths[i] / widths[i + 1]
+    assert err(gms_cycle(cfg, GMSOptions(n_table=17), 256)[1]) < 1e-3
 
 
 def _mean_gms(beta_rad, width_m, cfg):

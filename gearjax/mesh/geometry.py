@@ -19,30 +19,9 @@ from typing import Optional
 import equinox as eqx
 import jax.numpy as jnp
 
+from .. import _checks
+
 __all__ = ["GearPairConfig", "GearPair", "WheelProps"]
-
-
-def _finite(name: str, value) -> None:
-    if value is None:
-        return
-    if isinstance(value, bool):
-        return
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-
-
-def _range(name: str, value: float, lo: float, hi: float, lo_open=True, hi_open=True,
-           unit: str = "") -> None:
-    ok_lo = value > lo if lo_open else value >= lo
-    ok_hi = value < hi if hi_open else value <= hi
-    if not (ok_lo and ok_hi):
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ValueError(f"{name} = {value!r} is outside its valid range {lb}{lo}, {hi}{rb}{unit}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,48 +89,46 @@ class GearPairConfig:
 
     # ------------------------------------------------------------------ checks
     def validate(self) -> None:
-        for f in dataclasses.fields(self):
-            if f.name not in ("inertia_formula", "tip_relief_convention"):
-                _finite(f.name, getattr(self, f.name))
+        """Check every field (ValueError naming it and its valid range)."""
+        c = _checks
+        set_ = lambda name, v: object.__setattr__(self, name, v)
         for name in ("teeth_pinion", "teeth_gear"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or float(v) != int(v):
-                raise ValueError(f"{name} must be an integer, got {v!r}")
-            if int(v) < 6:
-                raise ValueError(f"{name} = {v} is outside its valid range [6, inf) teeth")
-        _range("module_mm", self.module_mm, 0.0, 100.0, unit=" mm")
-        _range("face_width_mm", self.face_width_mm, 0.0, 2000.0, unit=" mm")
-        _range("pressure_angle_deg", self.pressure_angle_deg, 10.0, 35.0, False, False, " deg")
-        _range("helix_angle_deg", self.helix_angle_deg, 0.0, 45.0, lo_open=False, unit=" deg")
-        _range("addendum_coef", self.addendum_coef, 0.0, 2.0, hi_open=False)
-        _range("dedendum_coef", self.dedendum_coef, self.addendum_coef, 2.5, hi_open=False)
-        _range("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
-        _range("youngs_modulus_gpa", self.youngs_modulus_gpa, 0.0, 2000.0, unit=" GPa")
-        _range("density_kg_m3", self.density_kg_m3, 0.0, 50000.0, unit=" kg/m^3")
-        _range("crowning_um", self.crowning_um, 0.0, 1000.0, lo_open=False, unit=" um")
-        if self.tip_relief_convention not in ("removal", "bgu"):
-            raise ValueError(f"tip_relief_convention = {self.tip_relief_convention!r} must be 'removal' or 'bgu'")
-        if self.inertia_formula not in ("disc", "bgu"):
-            raise ValueError(f"inertia_formula = {self.inertia_formula!r} must be 'disc' or 'bgu'")
+            set_(name, c.integer(name, getattr(self, name), 6, 10_000, unit="teeth"))
+        c.number("module_mm", self.module_mm, 0.0, 100.0, lo_open=True, hi_open=True, unit="mm")
+        c.number("face_width_mm", self.face_width_mm, 0.0, 2000.0, lo_open=True, hi_open=True, unit="mm")
+        c.number("pressure_angle_deg", self.pressure_angle_deg, 10.0, 35.0, unit="deg")
+        c.number("helix_angle_deg", self.helix_angle_deg, 0.0, 45.0, hi_open=True, unit="deg")
+        c.number("addendum_coef", self.addendum_coef, 0.0, 2.0, lo_open=True)
+        c.number("dedendum_coef", self.dedendum_coef, self.addendum_coef, 2.5, lo_open=True)
+        c.number("poisson_ratio", self.poisson_ratio, 0.0, 0.5, lo_open=True, hi_open=True)
+        c.number("youngs_modulus_gpa", self.youngs_modulus_gpa, 0.0, 2000.0, lo_open=True, hi_open=True, unit="GPa")
+        c.number("density_kg_m3", self.density_kg_m3, 0.0, 50000.0, lo_open=True, hi_open=True, unit="kg/m^3")
+        c.number("crowning_um", self.crowning_um, 0.0, 1000.0, unit="um")
+        c.number("bore_radius_mm", self.bore_radius_mm, 0.0, None, lo_open=True, unit="mm")
+        c.flag("tip_relief", self.tip_relief)
+        c.choice("tip_relief_convention", self.tip_relief_convention, ("removal", "bgu"))
+        c.choice("inertia_formula", self.inertia_formula, ("disc", "bgu"))
+        c.number("tip_relief_length_mm", self.tip_relief_length_mm, 0.0, None, lo_open=True, unit="mm")
+        c.number("tip_relief_depth_um", self.tip_relief_depth_um, 0.0, None, lo_open=True, unit="um")
         for name in ("mass_pinion_kg", "mass_gear_kg", "polar_inertia_pinion_kgm2",
                      "polar_inertia_gear_kgm2", "tilt_inertia_pinion_kgm2", "tilt_inertia_gear_kgm2"):
-            v = getattr(self, name)
-            if v is not None and not v > 0:
-                raise ValueError(f"{name} = {v!r} is outside its valid range (0, inf)")
+            c.number(name, getattr(self, name), 0.0, None, lo_open=True, optional=True)
+        # Face width against the slice width is checked by GMSOptions.check_against.
         m = self.module_mm
         ha, hf = self.addendum_coef * m, self.dedendum_coef * m
         if self.tip_relief:
-            _range("tip_relief_length_mm", self.tip_relief_length_mm, 0.0, ha, hi_open=False, unit=" mm")
-            _range("tip_relief_depth_um", self.tip_relief_depth_um, 0.0, ha * 1e3, hi_open=False,
-                   unit=" um (no deeper than the addendum)")
+            c.number("tip_relief_length_mm", self.tip_relief_length_mm, 0.0, ha, lo_open=True, unit="mm",
+                     note="within the addendum")
+            c.number("tip_relief_depth_um", self.tip_relief_depth_um, 0.0, ha * 1e3, lo_open=True, unit="um",
+                     note="no deeper than the addendum")
         g = self._derived_float()
         for w, rf in (("pinion", g["rf_p"]), ("gear", g["rf_g"])):
-            if not self.bore_radius_mm < rf * 0.95:
-                raise ValueError(
-                    f"bore_radius_mm = {self.bore_radius_mm} is outside its valid range "
-                    f"(0, {0.95 * rf:.4g}) mm (below the {w} root radius)")
-        if not self.bore_radius_mm > 0:
-            raise ValueError(f"bore_radius_mm = {self.bore_radius_mm} is outside its valid range (0, root radius)")
+            if rf <= 0:
+                raise ValueError(f"teeth_{w} = {getattr(self, 'teeth_' + w)} with module_mm = {self.module_mm:g}: "
+                                 f"the {w} root circle has no positive radius (more teeth or a smaller dedendum_coef)")
+            c.number("bore_radius_mm", self.bore_radius_mm, 0.0, round(0.95 * rf, 4), lo_open=True, hi_open=True,
+                     unit="mm", note=f"below 95 % of the {w} root radius {rf:.4g} mm of teeth_{w} = "
+                     f"{getattr(self, 'teeth_' + w)}, module_mm = {self.module_mm:g}")
         # Involute interference: contact must start above each wheel's base-circle
         # tangency point on the line of action (ISO 21771 path of contact).
         for w, s0 in (("pinion", g["s_icp_p"]), ("gear", g["s_icp_g"])):

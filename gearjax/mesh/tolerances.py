@@ -25,6 +25,8 @@ import dataclasses
 import math
 from typing import Optional
 
+from .. import _checks
+
 __all__ = ["ProfileTolerances", "profile_tolerances", "SOURCES", "BGU_F_HA_UM", "BGU_F_F_UM",
            "BGU_RANDOM_UM", "iso_round"]
 
@@ -81,30 +83,12 @@ def iso_round(v: float) -> float:
     return round(math.floor(v / q + 0.5 + 1e-9) * q, 1)
 
 
-def _check_number(name: str, v) -> float:
-    if isinstance(v, bool):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {v!r}") from None
-    if not math.isfinite(f):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return f
-
-
-def _check_grade(grade, lo: int, hi: int, source: str) -> int:
-    if isinstance(grade, bool) or not isinstance(grade, (int, float)) or float(grade) != int(grade):
-        raise ValueError(f"grade must be an integer, got {grade!r}")
-    g = int(grade)
-    if not lo <= g <= hi:
-        raise ValueError(f"grade = {g} is outside its valid range [{lo}, {hi}] for source {source!r}")
-    return g
+def _grade(grade, lo: int, hi: int, source: str) -> int:
+    return _checks.integer("grade", grade, lo, hi, note=f"source {source}")
 
 
 def _in(name: str, v: float, lo: float, hi: float, what: str) -> None:
-    if not lo <= v <= hi:
-        raise ValueError(f"{name} = {v:g} is outside its valid range [{lo:g}, {hi:g}] mm ({what})")
+    _checks.number(name, v, lo, hi, unit="mm", note=what)
 
 
 def _range_mean(v: float, bounds, name: str) -> float:
@@ -127,31 +111,22 @@ def profile_tolerances(grade: int, module_mm: float, diameter_mm: float, source:
     f_Ha_um, f_f_um, random_amplitude_um: overrides (>= 0 um) of the tabulated values.
     Raises ValueError naming the offending field.
     """
-    if source not in SOURCES:
-        raise ValueError(f"source = {source!r} is unknown; valid sources: {', '.join(SOURCES)}")
-    m = _check_number("module_mm", module_mm)
-    d = _check_number("diameter_mm", diameter_mm)
-    beta = _check_number("helix_angle_deg", helix_angle_deg)
-    if not m > 0:
-        raise ValueError(f"module_mm = {m:g} is outside its valid range (0, inf) mm")
-    if not d > 0:
-        raise ValueError(f"diameter_mm = {d:g} is outside its valid range (0, inf) mm")
-    if not 0.0 <= beta < 90.0:
-        raise ValueError(f"helix_angle_deg = {beta:g} is outside its valid range [0, 90) deg")
+    _checks.choice("source", source, SOURCES)
+    m = _checks.number("module_mm", module_mm, 0.0, None, lo_open=True, unit="mm")
+    d = _checks.number("diameter_mm", diameter_mm, 0.0, None, lo_open=True, unit="mm")
+    beta = _checks.number("helix_angle_deg", helix_angle_deg, 0.0, 90.0, hi_open=True, unit="deg")
     F_a = None
     if source == "bgu":
-        g = _check_grade(grade, 0, 12, source)
+        g = _grade(grade, 0, 12, source)
         if g == 0:      # reference model: q = 0 means no errors at all
             fha = ff = rnd = 0.0
         else:
             fha, ff, rnd = BGU_F_HA_UM[g - 1], BGU_F_F_UM[g - 1], BGU_RANDOM_UM[g - 1]
     elif source == "iso1328-2013":
-        g = _check_grade(grade, *ISO2013_CLASSES, source)
+        g = _grade(grade, *ISO2013_CLASSES, source)
         _in("module_mm", m, *ISO2013_MODULE_MM, "ISO 1328-1:2013 scope")
         _in("diameter_mm", d, *ISO2013_DIAMETER_MM, "ISO 1328-1:2013 scope")
-        if not beta <= ISO2013_HELIX_MAX_DEG:
-            raise ValueError(f"helix_angle_deg = {beta:g} is outside its valid range [0, 45] deg "
-                             f"(ISO 1328-1:2013 scope)")
+        _checks.number("helix_angle_deg", beta, 0.0, ISO2013_HELIX_MAX_DEG, unit="deg", note="ISO 1328-1:2013 scope")
         step = math.sqrt(2.0) ** (g - 5)
         fha_raw = (0.4 * m + 0.001 * d + 4.0) * step        # ISO 1328-1:2013 Eq. (f_HaT)
         ff_raw = (0.55 * m + 5.0) * step                     # ISO 1328-1:2013 Eq. (f_faT)
@@ -159,7 +134,7 @@ def profile_tolerances(grade: int, module_mm: float, diameter_mm: float, source:
         fha, ff = iso_round(fha_raw), iso_round(ff_raw)
         rnd = BGU_RANDOM_UM[g - 1]                           # not in ISO: bgu value, same grade
     else:
-        g = _check_grade(grade, *ISO1995_GRADES, source)
+        g = _grade(grade, *ISO1995_GRADES, source)
         mm = _range_mean(m, ISO1995_MODULE_BOUNDS_MM, "module_mm")
         dm = _range_mean(d, ISO1995_DIAMETER_BOUNDS_MM, "diameter_mm")
         step = 2.0 ** (0.5 * (g - 5))                        # unrounded Q5 value x 2^(0.5(Q-5))
@@ -167,10 +142,7 @@ def profile_tolerances(grade: int, module_mm: float, diameter_mm: float, source:
         fha = iso_round((2.0 * math.sqrt(mm) + 0.14 * math.sqrt(dm) + 0.5) * step)  # ISO 1328-1:1995 f_Ha
         rnd = BGU_RANDOM_UM[max(g, 1) - 1]                   # not in ISO: bgu value, same grade
     for name, ov in (("f_Ha_um", f_Ha_um), ("f_f_um", f_f_um), ("random_amplitude_um", random_amplitude_um)):
-        if ov is not None:
-            v = _check_number(name, ov)
-            if v < 0:
-                raise ValueError(f"{name} = {v:g} is outside its valid range [0, inf) um")
+        _checks.number(name, ov, 0.0, None, unit="um", optional=True)
     fha = float(f_Ha_um) if f_Ha_um is not None else float(fha)
     ff = float(f_f_um) if f_f_um is not None else float(ff)
     rnd = float(random_amplitude_um) if random_amplitude_um is not None else float(rnd)
