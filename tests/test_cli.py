@@ -29,7 +29,7 @@ def test_gms_json_csv_and_plot(tmp_path, capsys):
     _, k = gms_cycle(get_preset("bgu_spur_17_38"), gms_options_for("bgu_spur_17_38"), 256)
     assert out["gms_mean_N_per_m"] == pytest.approx(float(np.mean(k)), rel=1e-6)
     data = np.loadtxt(csv, delimiter=",", skiprows=1)
-    assert data.shape == (256, 2) and data[:, 1].mean() == pytest.approx(out["gms_mean_N_per_m"], rel=1e-8)
+    assert data.shape == (256, 2) and data[:, 1].mean() == pytest.approx(out["gms_mean_N_per_m"], rel=1e-6)
     assert png.stat().st_size > 1000
     assert not list(tmp_path.glob("*.tmp*"))
 

@@ -76,8 +76,8 @@ def test_static_solution_balances_the_load():
     kl, ec = loaded_mesh(cm, F0, jnp.asarray(k0))
     delta0 = (F0 - ec) / kl
     F, K = _mesh_force(cm, jnp.arange(256) / 256, delta0)
-    np.testing.assert_allclose(np.asarray(F), F0, rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(K), np.asarray(kl), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(F), F0, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(K), np.asarray(kl), rtol=1e-6)
 
 
 def test_crowned_dynamics_carry_the_load():

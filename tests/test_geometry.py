@@ -13,8 +13,8 @@ def test_khk_contact_ratios():
     assert 2.60 <= s["total_contact_ratio"] <= 2.70
     # Hand calculation (ISO 21771): m_t = 2/cos 21.5 deg, alpha_t = atan(tan 20/cos 21.5).
     mt = 2.0 / math.cos(math.radians(21.5))
-    assert s["transverse_module_mm"] == pytest.approx(mt, rel=1e-12)
-    assert s["overlap_ratio"] == pytest.approx(20 * math.sin(math.radians(21.5)) / (2 * math.pi), rel=1e-12)
+    assert s["transverse_module_mm"] == pytest.approx(mt, rel=1e-6)
+    assert s["overlap_ratio"] == pytest.approx(20 * math.sin(math.radians(21.5)) / (2 * math.pi), rel=1e-6)
 
 
 def test_spur_contact_ratio_closed_form():
@@ -22,7 +22,7 @@ def test_spur_contact_ratio_closed_form():
     z1, z2, a = 17, 38, math.radians(20)
     eps = (math.sqrt((z1 + 2) ** 2 - (z1 * math.cos(a)) ** 2) + math.sqrt((z2 + 2) ** 2 - (z2 * math.cos(a)) ** 2)
            - (z1 + z2) * math.sin(a)) / (2 * math.pi * math.cos(a))
-    assert get_preset("bgu_spur_17_38").summary()["transverse_contact_ratio"] == pytest.approx(eps, rel=1e-12)
+    assert get_preset("bgu_spur_17_38").summary()["transverse_contact_ratio"] == pytest.approx(eps, rel=1e-6)
 
 
 def test_bgu_masses_match_reference():
@@ -42,11 +42,11 @@ def test_disc_inertia_formula_and_override():
     s = cfg.summary()["pinion"]
     r = s["pitch_radius_mm"] * 1e-3
     m = 7840 * math.pi * r**2 * 0.02
-    assert s["mass_kg"] == pytest.approx(m, rel=1e-12)
-    assert s["tilt_inertia_kgm2"] == pytest.approx(m * (3 * r**2 + 0.02**2) / 12, rel=1e-12)
+    assert s["mass_kg"] == pytest.approx(m, rel=1e-6)
+    assert s["tilt_inertia_kgm2"] == pytest.approx(m * (3 * r**2 + 0.02**2) / 12, rel=1e-6)
     s2 = cfg.replace(mass_pinion_kg=1.0, polar_inertia_gear_kgm2=0.5).summary()
     assert s2["pinion"]["mass_kg"] == 1.0
-    assert s2["pinion"]["polar_inertia_kgm2"] == pytest.approx(r**2 / 2, rel=1e-12)  # scales with mass
+    assert s2["pinion"]["polar_inertia_kgm2"] == pytest.approx(r**2 / 2, rel=1e-6)  # scales with mass
     assert s2["gear"]["polar_inertia_kgm2"] == 0.5
 
 

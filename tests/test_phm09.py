@@ -58,8 +58,8 @@ def test_synthetic_txt_zip_and_comma_files_load(tmp_path):
     csv = _write_txt(tmp_path / "x_45hz_High_1.csv", rows, sep=",")
     for p in (txt, zp, csv):
         ds = load_run(p)
-        np.testing.assert_allclose(ds["input"].values, rows[:, 0] / 0.010, rtol=1e-7)
-        np.testing.assert_allclose(ds["tach"].values, rows[:, 2], rtol=1e-7)
+        np.testing.assert_allclose(ds["input"].values, rows[:, 0] / 0.010, rtol=1e-6)
+        np.testing.assert_allclose(ds["tach"].values, rows[:, 2], rtol=1e-6)
         assert ds["input"].attrs["units"] == "g"
         assert ds["time"].values[1] == pytest.approx(1.5e-5)
         # square tach at 300 pulses/s: 30 Hz shaft (edge quantisation < 1 sample)

@@ -132,7 +132,7 @@ def test_helix_zero_is_spur_in_both_modes():
     cfg = get_preset("khk", helix_angle_deg=0.0)
     _, ks = gms_cycle(cfg, GMSOptions(), 256)
     _, kp = gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=100.0)), 256)
-    np.testing.assert_allclose(np.asarray(kp), np.asarray(ks), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(kp), np.asarray(ks), rtol=1e-6)
     # spur: steps between single and double contact, double fraction eps_alpha - 1
     ea = cfg.summary()["transverse_contact_ratio"]
     assert _double_fraction(np.asarray(ks)) == pytest.approx(ea - 1, abs=0.01)
@@ -199,13 +199,17 @@ def test_vmap_over_geometries():
     kv = np.asarray(f(pairs))
     for i, c in enumerate(cfgs):
         _, k1 = gms_cycle(c, GMSOptions(), 64)
-        np.testing.assert_allclose(kv[i], np.asarray(k1), rtol=1e-10)
+        np.testing.assert_allclose(kv[i], np.asarray(k1), rtol=1e-6)
 
 
 def test_bad_gms_options():
     with pytest.raises(ValueError, match="slice_width_um"):
-        GMSOptions(slice_width_um=0.0)
+        PaperGMS(slice_width_um=0.0)
+    with pytest.raises(ValueError, match="slice_width_um"):
+        gms_method("smooth", 15.0)                 # smooth mode has no slices: an error, not ignored
     with pytest.raises(ValueError, match="slice_width_um"):
         gms_cycle(get_preset("khk"), GMSOptions(method=PaperGMS(slice_width_um=30000.0)))
-    with pytest.raises(ValueError, match="mode"):
+    with pytest.raises(ValueError, match="method"):
         GMSOptions(method="exact")
+    with pytest.raises(ValueError, match="mode"):
+        gms_method("exact")

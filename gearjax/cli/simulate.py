@@ -58,11 +58,19 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     from ..mesh.deviations import ProfileErrorSpec
     from ..presets import get_train
 
+    from ..dynamics.simulate import check_request_memory, default_channels
+    from .. import _checks
+
+    fs_ = _checks.number("fs_hz", _DEFAULTS["fs"] if fs is None else fs, 0.0, 1e8, lo_open=True, unit="Hz")
+    dur = _checks.number("duration_s", _DEFAULTS["duration_s"] if duration_s is None else duration_s, 0.0, 1e5,
+                         lo_open=True, unit="s")
     grade = _DEFAULTS["grade"] if grade is None else grade
     source = _DEFAULTS["source"] if source is None else source
     load = _DEFAULTS["load_nm"] if load_nm is None else load_nm
     spec = ProfileErrorSpec(grade=grade, source=source)
     base = get_train(preset, stage=stage, **geometry.fields())
+    _checks.integer("draws", draws, 1, None)
+    check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
     train = base if zeta is None else get_train(preset, rig=RigConfig(zeta=zeta), stage=stage, **geometry.fields())
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,

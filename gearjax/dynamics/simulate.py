@@ -34,7 +34,7 @@ from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
 from .train import TrainConfig
 
-__all__ = ["Simulator", "SimResult", "default_channels", "G_ACC"]
+__all__ = ["Simulator", "SimResult", "default_channels", "check_request_memory", "G_ACC"]
 
 G_ACC = 9.81   # m/s^2 per g, as the group's model
 
@@ -171,6 +171,7 @@ class Simulator(eqx.Module):
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
                              f"[{2 / fs:g}, inf) s (fewer than 2 samples at fs_hz = {fs:g})")
         steps = max(1, int(math.ceil(1e6 / (step_us * fs) - 1e-9)))
+        _check_grid(0, n_out, steps, fs)
         names = tuple(channels) if channels is not None else default_channels(train)
         rows, _ = _channel_rows(train, names)
         if settle is not None:
@@ -315,10 +316,10 @@ class Simulator(eqx.Module):
 
         speed, load = self.check_operating_point(speed_rps, load_nm)
         spec = ProfileErrorSpec.ideal() if spec is None else spec
-        draws = _checks.integer("draws", draws, 1, 1_000_000)
+        draws = _checks.integer("draws", draws, 1, None)
         check_seed(seed)
-        chunk = draws if chunk is None else _checks.integer("chunk", chunk, 1, 1_000_000)
-        self.check_memory(min(chunk, draws))
+        chunk = draws if chunk is None else _checks.integer("chunk", chunk, 1, None)
+        self.check_memory(draws, min(chunk, draws))
         if excitations is None:
             excitations = self.draw_excitations(draw_keys(seed, np.arange(draws)), spec)
         outs = []
@@ -336,23 +337,28 @@ class Simulator(eqx.Module):
                          meta={"settle_s": self.settle_s, "steps_per_sample": self.steps, "draws": draws,
                                "seed": seed})
 
-    def bytes_per_draw(self) -> int:
-        """Memory a draw's solve holds [bytes]: saved states (2n), accelerations (n) and
-        channels per kept sample, float64, with a factor 2 for XLA's temporaries."""
-        n = self.system.n
-        return 2 * 8 * self.n_out * (3 * n + len(self.channel_names))
+    def check_memory(self, draws: int, batch: Optional[int] = None) -> None:
+        """Refuse a request whose signals cannot fit in memory (before any computation)."""
+        check_request_memory(self.system.n, self.n_out, len(self.channel_names), draws, batch)
 
-    def check_memory(self, batch: int, available: Optional[int] = None) -> None:
-        """Refuse a batch whose signals cannot fit in memory (before any computation)."""
-        from .._resources import available_memory_bytes
 
-        avail = available_memory_bytes() if available is None else available
-        need = batch * self.bytes_per_draw()
-        if need > 0.8 * avail:
-            fit = max(1, int(0.8 * avail // self.bytes_per_draw()))
-            raise ValueError(f"draws = {batch} is outside its valid range [1, {fit}] on this machine "
-                             f"({need / 2**30:.1f} GiB needed, {avail / 2**30:.1f} GiB available; "
-                             f"use chunk= or a dataset to stream)")
+def check_request_memory(n_dof: int, n_out: int, n_channels: int, draws: int, batch: Optional[int] = None,
+                         available: Optional[int] = None) -> None:
+    """Refuse, before any computation, a request whose signals (draws x channels x samples,
+    float64) plus one batch's solve (saved states 2n, accelerations n and channels per
+    sample, x2 for XLA temporaries) cannot fit in 80 % of the available memory."""
+    from .._resources import available_memory_bytes
+
+    batch = draws if batch is None else min(batch, draws)
+    avail = 0.8 * (available_memory_bytes() if available is None else available)
+    per_out = 8 * n_out * n_channels
+    per_solve = 2 * 8 * n_out * (3 * n_dof + n_channels)
+    need = draws * per_out + batch * per_solve
+    if need > avail:
+        fit = int((avail - batch * per_solve) // per_out) if batch < draws else int(avail // (per_out + per_solve))
+        raise ValueError(f"draws = {draws} is outside its valid range [1, {max(fit, 1)}] for this machine's "
+                         f"memory ({need / 2**30:.3g} GiB needed, {avail / 2**30:.3g} GiB usable); "
+                         f"stream large requests through `gearjax dataset`")
 
 
 def _check_grid(n_lead: int, n_out: int, steps: int, fs: float) -> None:

@@ -60,14 +60,14 @@ class RigConfig:
         for name in ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad", "shaft_radius_mm",
                      "shaft_length_in_mm", "shaft_length_out_mm", "shaft_length_mid_mm",
                      "brake_inertia_kgm2"):
-            _checks.number(name, getattr(self, name), 0.0, None, lo_open=True)
+            object.__setattr__(self, name, _checks.number(name, getattr(self, name), 0.0, None, lo_open=True))
         _checks.choice("damping", self.damping, ("modal", "rayleigh"))
         _checks.choice("damping_frame", self.damping_frame, ("elastic", "absolute"))
         z = np.atleast_1d(np.asarray(self.zeta, dtype=float))
         if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
             raise ValueError(f"zeta = {self.zeta!r} is outside its valid range [0, 1)")
         for name in ("rayleigh_alpha", "rayleigh_beta"):
-            _checks.number(name, getattr(self, name), 0.0, None)
+            object.__setattr__(self, name, _checks.number(name, getattr(self, name), 0.0, None))
 
     def replace(self, **kw) -> "RigConfig":
         return dataclasses.replace(self, **kw)

@@ -94,6 +94,10 @@ class GearPairConfig:
         set_ = lambda name, v: object.__setattr__(self, name, v)
         for name in ("teeth_pinion", "teeth_gear"):
             set_(name, c.integer(name, getattr(self, name), 6, 10_000, unit="teeth"))
+        for f in dataclasses.fields(self):        # NumPy / JAX scalars -> Python floats (float64 math)
+            v = getattr(self, f.name)
+            if f.name not in ("teeth_pinion", "teeth_gear") and not isinstance(v, (str, bool, type(None))):
+                set_(f.name, c.number(f.name, v))
         c.number("module_mm", self.module_mm, 0.0, 100.0, lo_open=True, hi_open=True, unit="mm")
         c.number("face_width_mm", self.face_width_mm, 0.0, 2000.0, lo_open=True, hi_open=True, unit="mm")
         c.number("pressure_angle_deg", self.pressure_angle_deg, 10.0, 35.0, unit="deg")
