@@ -1,15 +1,39 @@
-# gearjax — set-up and main commands. Both targets create .venv and install on a fresh machine.
-PY ?= python3.11
+# gearjax — set-up and main commands. Every target that runs code creates .venv and installs on a
+# fresh machine: `pip install -c constraints/pyX.Y.txt -e '.[test]'`, X.Y being the venv's Python
+# (docs/install.md). PY picks the interpreter of .venv: override with `make test PY=python3.12`.
+SHELL := /bin/bash
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+PYTHONS ?= 3.11 3.12 3.13
+# pytest arguments of test-all-pythons (default: the whole suite, as `make test`)
+PYTEST_ARGS ?=
+# test-all-pythons makes $(VENV_PREFIX)X.Y for each Python
+VENV_PREFIX ?= .venv-
 
-.PHONY: demo test bench dataset reproduce calibrate clean
+# Shell function: `find_py X.Y` prints a command that runs Python X.Y (PATH, then the system's,
+# then pyenv's versions, whose shims on PATH only answer for the pyenv-selected versions).
+FIND_PY_SH = find_py() { for c in "python$$1" "/usr/bin/python$$1" "/usr/local/bin/python$$1" $$(ls -d "$${PYENV_ROOT:-$$HOME/.pyenv}/versions/$$1".*/bin/python$$1 2>/dev/null | sort -V | tail -n 1); do [ "$$("$$c" -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)" = "$$1" ] && { echo "$$c"; return 0; }; done; return 1; }
+# Default interpreter: python3.11, else 3.12, else 3.13, else python3 if it is >= 3.11.
+PY ?= $(shell $(FIND_PY_SH); find_py 3.11 || find_py 3.12 || find_py 3.13 || { python3 -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null && echo python3; })
 
-$(STAMP): pyproject.toml
-	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+# `pip install` of venv $(1) with constraints/pyX.Y.txt of its Python (none for an untested Python)
+define INSTALL_SH
+v=$$($(1)/bin/python -c 'import sys; print("%d.%d" % sys.version_info[:2])'); \
+c=constraints/py$$v.txt; \
+if [ -f "$$c" ]; then cflag="-c $$c"; else cflag=""; echo "note: no $$c (Python $$v is untested): installing the newest versions"; fi; \
+$(1)/bin/pip install -q --upgrade pip && \
+$(1)/bin/pip install -q $$cflag -e '.[test]'
+endef
+
+.PHONY: demo test test-all-pythons check-wheel constraints bench dataset reproduce calibrate clean
+
+$(STAMP): pyproject.toml $(wildcard constraints/py*.txt)
+	@if [ ! -x $(BIN)/python ]; then \
+	  [ -n "$(PY)" ] || { echo "error: no Python >= 3.11 found (set PY=...)" >&2; exit 1; }; \
+	  echo "creating $(VENV) with $(PY)"; $(PY) -m venv $(VENV); \
+	fi
+	@$(call INSTALL_SH,$(VENV))
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -17,6 +41,42 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# For each of $(PYTHONS) found: a fresh $(VENV_PREFIX)X.Y, its constraints, pytest; then each summary line.
+test-all-pythons:
+	@$(FIND_PY_SH); status=0; summary=""; \
+	for v in $(PYTHONS); do \
+	  py=$$(find_py $$v) || { summary+="Python $$v: not found (skipped)"$$'\n'; continue; }; \
+	  venv=$(VENV_PREFIX)$$v; echo "=== Python $$v ($$py) -> $$venv"; \
+	  rm -rf "$$venv" && $$py -m venv "$$venv" && { $(call INSTALL_SH,$$venv); } \
+	    || { summary+="Python $$v: install failed"$$'\n'; status=1; continue; }; \
+	  "$$venv/bin/python" -m pytest $(PYTEST_ARGS) 2>&1 | tee "$$venv/pytest.log"; rc=$${PIPESTATUS[0]}; \
+	  [ $$rc -eq 0 ] || status=1; \
+	  line=$$(grep -E '[0-9]+ (passed|failed|errors?|skipped|deselected|xfailed|xpassed)|no tests ran' "$$venv/pytest.log" | tail -n 1); \
+	  [ -n "$$line" ] || line=$$(grep -v '^\s*$$' "$$venv/pytest.log" | tail -n 1); \
+	  summary+="Python $$v: $$(echo "$$line" | sed 's/^=* *//; s/ *=*$$//') (exit $$rc)"$$'\n'; \
+	done; \
+	echo; echo "=== summary"; printf '%s' "$$summary"; exit $$status
+
+# Build the wheel, install it alone in an empty venv, run it from outside the source tree.
+check-wheel:
+	bash scripts/check_wheel.sh
+
+# Re-resolve constraints/pyX.Y.txt for LOCK_PYTHONS with the newest versions within pyproject's
+# ranges; then run test-all-pythons and commit them. 3.11 is left out by default: its file keeps
+# the versions the lower bounds were proven with.
+LOCK_PYTHONS ?= 3.12 3.13
+constraints:
+	@$(FIND_PY_SH); \
+	for v in $(LOCK_PYTHONS); do \
+	  py=$$(find_py $$v) || { echo "Python $$v: not found (skipped)"; continue; }; \
+	  d=$$(mktemp -d); $$py -m venv "$$d/venv" && "$$d/venv/bin/pip" install -q --upgrade pip \
+	    && "$$d/venv/bin/pip" install -q -e '.[test]' || exit 1; \
+	  { echo "# Python $$v: pip freeze of a fresh venv after \`pip install -e '.[test]'\` (the newest versions the registry"; \
+	    echo "# served for Python $$v within pyproject.toml's ranges), $$(date -u +%F). Regenerate: make constraints LOCK_PYTHONS=$$v"; \
+	    "$$d/venv/bin/pip" freeze --exclude-editable | grep -iv '^gearjax'; } > constraints/py$$v.txt; \
+	  rm -rf "$$d"; echo "wrote constraints/py$$v.txt"; \
+	done
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_gms.py
@@ -34,4 +94,4 @@ calibrate: $(STAMP)
 	$(BIN)/python scripts/calibrate_phm09.py
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache dist
