@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import interpolate, signal
 
+from . import _checks
 from ._interp import rfft_power_weights
 
 __all__ = [
@@ -52,19 +53,13 @@ def _as_1d(x, name: str) -> np.ndarray:
 
 
 def _positive(v, name: str) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {v!r}") from None
-    if not np.isfinite(f) or f <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-    return f
+    return _checks.number(name, v, 0.0, None, lo_open=True)
 
 
 def _positive_int(v, name: str, minimum: int = 1) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {v!r}")
-    return int(v)
+    if isinstance(v, float):
+        raise ValueError(f"{name} must be an integer, got {v!r}")
+    return _checks.integer(name, v, minimum, None)
 
 
 def _check_band(band, fs: float) -> tuple[float, float]:
