@@ -17,9 +17,10 @@
 # utilized for generating large and diverse database for training". `gearjax.datasets`
 # does that: a `DatasetSpec` (a TOML file) defines a grid
 # `presets x grades x speeds x loads x draws`; `generate` simulates it in batches into a
-# zarr store (crash-safe, resumable, bit-reproducible for any chunking); the store opens
-# with xarray; `iter_batches` feeds a training loop. CLI equivalent:
-# `gearjax dataset --spec scripts/specs/small.toml --out small.zarr`.
+# zarr store (crash-safe, resumable, bit-reproducible for any chunking, every chunk
+# checksummed); `open_dataset` opens it with xarray; `iter_batches` feeds a training
+# loop. CLI equivalent: `gearjax dataset --spec scripts/specs/small.toml --out small.zarr`
+# (and `gearjax dataset --verify small.zarr` to check it).
 #
 # `GEARJAX_FAST=1`: a 16-sample spec of 0.05 s signals; full: `scripts/specs/small.toml`
 # (64 samples of 0.2 s).
@@ -75,6 +76,10 @@ store = work / "small.zarr"
 t1 = time.perf_counter()
 info = datasets.generate(spec, store)
 print(f"generated in {time.perf_counter() - t1:.1f} s:", info)
+print(f"{info['kept_draw_seconds_per_s']:.3g} s of signal per s (Simulator build and compile excluded)")
+check = datasets.verify(store)                # every chunk against its checksums
+print(f"verified: {check['ok']}/{check['chunks']} chunks ok")
+assert check["ok"] == check["chunks"]
 
 # %% [markdown]
 # ## The store, opened with xarray
@@ -83,7 +88,7 @@ print(f"generated in {time.perf_counter() - t1:.1f} s:", info)
 # speed, load, draw, seed, valid); the spec is in the attributes.
 
 # %%
-ds = datasets.open(store)
+ds = datasets.open_dataset(store)
 print(ds)
 assert ds.sizes["sample"] == n_samples
 assert bool(ds["valid"].all())

@@ -1,8 +1,11 @@
-"""Benchmark dataset generation: samples/s in-process vs `--workers 2`, compile separately.
+"""Benchmark dataset generation: throughput in-process vs `--workers 2`, compile separately.
 
 Dataset: bgu_spur_17_38, 64 draws x 0.2 s at 50 kHz (grade 7, 20 rps, 10 N m, settle
-0.05 s), vmap width 8, chunks of 16. Prints a table and a JSON line.
-Usage: python scripts/bench_dataset.py [--draws N] [--workers N] [--out DIR]
+0.05 s), vmap width 8, chunks of 16. The throughput is `kept_draw_seconds_per_s` of the
+`generate` summary: seconds of kept signal per wall second, the Simulator builds and
+JAX compiles (measured from JAX's compile events) left out; `..._incl_compile` keeps
+them. Prints a table and a JSON line.
+Usage: python scripts/bench_dataset.py [--draws N] [--workers N] [--chunk-size N] [--out DIR]
 """
 from __future__ import annotations
 
@@ -10,7 +13,6 @@ import argparse
 import json
 import shutil
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,28 +33,18 @@ def main():
     root.mkdir(parents=True, exist_ok=True)
     res = {"preset": "bgu_spur_17_38", "samples": spec.n_samples, "duration_s": spec.duration_s,
            "fs_hz": spec.fs_hz, "vmap_width": spec.vmap_width, "chunk_size": a.chunk_size}
+    keys = ("wall_s", "setup_and_compile_s", "kept_draw_seconds_per_s", "kept_draw_seconds_per_s_incl_compile",
+            "samples_per_s")
     try:
-        t = time.perf_counter()
-        D._simulator(spec, "bgu_spur_17_38")
-        res["simulator_build_s"] = time.perf_counter() - t
-        t = time.perf_counter()
-        D.simulate_samples(spec, range(spec.vmap_width))       # compiles draw + run_batch
-        first = time.perf_counter() - t
-        t = time.perf_counter()
-        D.simulate_samples(spec, range(spec.vmap_width))
-        block = time.perf_counter() - t
-        res["compile_s"] = res["simulator_build_s"] + first - block
-        s1 = D.generate(spec, root / "inproc.zarr", chunk_size=a.chunk_size)
-        res["inprocess_wall_s"] = s1["wall_s"]
-        res["inprocess_samples_per_s"] = s1["samples_per_s"]
-        res["sim_seconds_per_wall_second_inprocess"] = s1["samples_per_s"] * (spec.duration_s + 0.05)
-        s2 = D.generate(spec, root / "workers.zarr", chunk_size=a.chunk_size, workers=a.workers)
-        res[f"workers{a.workers}_wall_s_incl_startup_compile"] = s2["wall_s"]
-        res[f"workers{a.workers}_samples_per_s_incl_startup_compile"] = s2["samples_per_s"]
-        x = D.open(root / "inproc.zarr")["signals"].values
-        y = D.open(root / "workers.zarr")["signals"].values
+        runs = {"inprocess": D.generate(spec, root / "inproc.zarr", chunk_size=a.chunk_size),
+                f"workers{a.workers}": D.generate(spec, root / "workers.zarr", chunk_size=a.chunk_size,
+                                                  workers=a.workers)}
+        for name, s in runs.items():
+            res.update({f"{name}_{k}": s[k] for k in keys})
+        x = D.open_dataset(root / "inproc.zarr")["signals"].values
+        y = D.open_dataset(root / "workers.zarr")["signals"].values
         res["bit_identical"] = bool(np.array_equal(x.view(np.uint32), y.view(np.uint32)))
-        res["store_bytes"] = s1["store_bytes"]
+        res["store_bytes"] = runs["inprocess"]["store_bytes"]
     finally:
         if a.out is None:
             shutil.rmtree(root, ignore_errors=True)

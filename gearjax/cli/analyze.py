@@ -81,29 +81,9 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
     if suffix in (".zip", ".txt"):
         out = _phm09(file, plot)
     elif suffix == ".npz":
-        with np.load(file, allow_pickle=False) as z:
-            if "meta" not in z:
-                raise ValueError(f"FILE {file}: not a gearjax signal file (no 'meta')")
-            meta = json.loads(str(z["meta"]))
-            chans = {k: z[k][0] for k in z.files if k not in ("t", "meta")}
-        fmesh_order = _mesh_orders(meta.get("preset", "khk"))
-        out = {"file": str(file), "kind": "simulated", "speed_rps": meta["speed_rps"],
-               "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], fmesh_order, plot,
-                                      f"{file.name}: simulated")}
+        out = _npz(file, plot)
     elif suffix == ".zarr" or file.is_dir():
-        from ..datasets import open as open_store
-
-        ds = open_store(file)
-        if not 0 <= sample < ds.sizes["sample"]:
-            raise ValueError(f"--sample = {sample} is outside its valid range [0, {ds.sizes['sample'] - 1}]")
-        s = ds.isel(sample=sample)
-        chans = {str(c): s["signals"].sel(channel=c).values for c in ds["channel"].values}
-        speed = float(s["speed_rps"].values)
-        fs = float(ds.attrs.get("fs_hz", 1.0 / float(ds["time"][1] - ds["time"][0])))
-        out = {"file": str(file), "kind": "store", "sample": sample, "speed_rps": speed,
-               "valid": bool(s["valid"].values) if "valid" in s else True,
-               "channels": _simulated(chans, fs, speed, _mesh_orders(str(s["preset"].values)), plot,
-                                      f"{file.name} sample {sample}")}
+        out = _store(file, sample, plot)
     else:
         raise ValueError(f"FILE {file}: unknown format (expected .zip, .txt, .npz or .zarr)")
     if as_json:
@@ -113,6 +93,35 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
             typer.echo(f"{name}: RMS {c['rms_g']:.4g} g; " +
                        ", ".join(f"{k[4:]} {v:.3g}" for k, v in c.items() if k.startswith("amp_o")
                                  and "_" not in k[4:]))
+
+
+def _npz(file: Path, plot: Optional[Path]) -> dict:
+    """The first draw of a `gearjax simulate --out` signal file."""
+    with np.load(file, allow_pickle=False) as z:
+        if "meta" not in z:
+            raise ValueError(f"FILE {file}: not a gearjax signal file (no 'meta')")
+        meta = json.loads(str(z["meta"]))
+        chans = {k: z[k][0] for k in z.files if k not in ("t", "meta")}
+    return {"file": str(file), "kind": "simulated", "speed_rps": meta["speed_rps"],
+            "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], _mesh_orders(meta.get("preset", "khk")),
+                                   plot, f"{file.name}: simulated")}
+
+
+def _store(file: Path, sample: int, plot: Optional[Path]) -> dict:
+    """One sample of a dataset store (checked chunk; an invalid draw is refused)."""
+    from .._checks import integer
+    from ..datasets import open_dataset
+
+    ds = open_dataset(file)
+    integer("--sample", sample, 0, ds.sizes["sample"] - 1)
+    s = ds.isel(sample=sample)
+    if not bool(s["valid"].values):
+        raise ValueError(f"--sample = {sample}: an invalid draw (diverged or forced; its signals are NaN)")
+    chans = {str(c): s["signals"].sel(channel=c).values for c in ds["channel"].values}
+    speed = float(s["speed_rps"].values)
+    return {"file": str(file), "kind": "store", "sample": sample, "speed_rps": speed, "valid": True,
+            "channels": _simulated(chans, float(ds.attrs["fs_hz"]), speed, _mesh_orders(str(s["preset"].values)),
+                                   plot, f"{file.name} sample {sample}")}
 
 
 def _mesh_orders(preset: str):

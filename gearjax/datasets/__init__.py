@@ -1,3 +1,15 @@
-"""Machine-learning datasets: spec -> chunked runner -> Zarr store -> reader."""
-from ._legacy import *  # noqa: F401,F403
-from ._legacy import DatasetSpec, generate, iter_batches, load_spec, open, simulate_samples, store_info  # noqa: F401
+"""Machine-learning datasets: spec -> chunked runner -> Zarr store -> reader.
+
+- `spec`: `DatasetSpec`, `load_spec` (the TOML grid, validated);
+- `store`: the Zarr v3 layout, creation, markers with checksums, lock, status;
+- `runner`: `generate` (chunks in this process or on Dask, resume), `verify`;
+- `reader`: `open_dataset`, `iter_batches`.
+See docs/datasets.md.
+"""
+from .reader import iter_batches, open_dataset
+from .runner import auto_chunk_size, generate, max_chunk_size, simulate_samples, verify
+from .spec import DatasetSpec, load_spec
+from .store import store_info
+
+__all__ = ["DatasetSpec", "load_spec", "generate", "verify", "open_dataset", "iter_batches", "auto_chunk_size",
+           "max_chunk_size", "simulate_samples", "store_info"]
