@@ -121,7 +121,9 @@ def main(argv=None) -> int:
     """Entry point; returns the exit status (2 on bad input, one line on stderr)."""
     register_commands()
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)    # click returns typer.Exit(n)'s code here
+        if isinstance(rc, int) and rc != 0:
+            return rc
     except typer.Exit as e:
         return e.exit_code
     except typer.Abort:

@@ -113,8 +113,7 @@ def dataset(spec: Optional[Path] = typer.Option(None, "--spec", help="Dataset sp
             report = D.verify(verify, repair=repair, workers=workers, scheduler=scheduler, **cb)
         _print_verify(report, as_json)
         if not (report["complete"] and set(report["failed"]) <= set(report["repaired"])):
-            # SystemExit, not typer.Exit: `cli.app.main` drops the code click returns for Exit
-            raise SystemExit(1)
+            raise typer.Exit(1)
         return
     s = D.load_spec(spec)
     with _reporting(quiet) as cb:

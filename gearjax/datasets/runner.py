@@ -168,12 +168,12 @@ def run_chunk(store: str, spec_json: str, k: int, a: int, b: int) -> dict:
 
 # ====================================================================== sizes
 def _solve_bytes(spec: DatasetSpec) -> int:
-    """Memory of one block of vmap_width solves: saved states (2n), accelerations (n) and
-    channels per kept sample, float64, x2 for XLA's temporaries (Simulator's estimate)."""
+    """Memory of one block of vmap_width solves (`dynamics.simulate.solve_bytes`)."""
+    from ..dynamics.simulate import solve_bytes
     from ..presets import get_train
 
     n = max(len(get_train(p).dof_names) for p in spec.presets)
-    return spec.vmap_width * 2 * 8 * spec.n_time * (3 * n + len(spec.channels))
+    return spec.vmap_width * solve_bytes(n, spec.n_time, len(spec.channels))
 
 
 def _memory_fit(spec: DatasetSpec, workers: int, mem: int) -> int:

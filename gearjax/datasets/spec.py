@@ -236,8 +236,8 @@ def _grades(grades, source) -> tuple:
 
 def _check_physics(s: DatasetSpec) -> None:
     """Channels of every preset's train, and fs >= 6 x the mesh frequency at every speed
-    (the rule of `Simulator.check_operating_point`: twice the third mesh harmonic)."""
-    from ..dynamics.simulate import _channel_rows
+    (`dynamics.simulate.check_operating_point`: twice the third mesh harmonic)."""
+    from ..dynamics.simulate import _channel_rows, check_operating_point
     from ..presets import get_train
 
     for p in s.presets:
@@ -246,11 +246,10 @@ def _check_physics(s: DatasetSpec) -> None:
             _channel_rows(train, s.channels)
         except ValueError as e:
             raise ValueError(f"{str(e).split(';')[0]} (preset {p})") from None
-        z1 = train.stages[0].geometry.teeth_pinion
-        v = max(s.speeds_rps)
-        if s.fs_hz < 6 * v * z1:
-            raise ValueError(f"fs_hz = {s.fs_hz:g} is outside its valid range [{6 * v * z1:g}, inf) Hz "
-                             f"(twice the third mesh harmonic of preset {p} at {v:g} rps)")
+        try:
+            check_operating_point(train, s.fs_hz, max(s.speeds_rps), max(s.loads_nm))
+        except ValueError as e:
+            raise ValueError(f"{e} (preset {p})") from None
 
 
 # ---------------------------------------------------------------- output

@@ -34,7 +34,8 @@ from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
 from .train import TrainConfig
 
-__all__ = ["Simulator", "SimResult", "default_channels", "check_request_memory", "G_ACC"]
+__all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
+           "solve_bytes", "G_ACC"]
 
 G_ACC = 9.81   # m/s^2 per g, as the group's model
 
@@ -238,13 +239,7 @@ class Simulator(eqx.Module):
     # ---------------------------------------------------------------- checks
     def check_operating_point(self, speed_rps, load_nm) -> tuple[float, float]:
         """Validate (speed [rps], load [N m]) on the host; returns them as floats."""
-        speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
-        load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
-        f_mesh = speed * self.train.stages[0].geometry.teeth_pinion
-        if self.fs_hz < 6 * f_mesh:
-            raise ValueError(f"fs_hz = {self.fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
-                             f"(twice the third mesh harmonic at {speed:g} rps)")
-        return speed, load
+        return check_operating_point(self.train, self.fs_hz, speed_rps, load_nm)
 
     # ---------------------------------------------------------------- excitations
     def draw_excitations(self, keys, spec):
@@ -342,17 +337,36 @@ class Simulator(eqx.Module):
         check_request_memory(self.system.n, self.n_out, len(self.channel_names), draws, batch)
 
 
+def check_operating_point(train: TrainConfig, fs_hz: float, speed_rps, load_nm) -> tuple[float, float]:
+    """Validate an operating point for a train sampled at fs_hz (no Simulator needed):
+    speed in (0, 1000] rps, load in [0, 1e6] N m, and fs at least twice the third mesh
+    harmonic of the first stage. Returns (speed, load) as floats."""
+    speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
+    load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
+    f_mesh = speed * train.stages[0].geometry.teeth_pinion
+    if fs_hz < 6 * f_mesh:
+        raise ValueError(f"fs_hz = {fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
+                         f"(twice the third mesh harmonic at {speed:g} rps)")
+    return speed, load
+
+
+def solve_bytes(n_dof: int, n_out: int, n_channels: int) -> int:
+    """Memory one draw's solve holds [bytes]: saved states (2n), accelerations (n) and
+    channels per kept sample, float64, x2 for XLA's temporaries."""
+    return 2 * 8 * n_out * (3 * n_dof + n_channels)
+
+
 def check_request_memory(n_dof: int, n_out: int, n_channels: int, draws: int, batch: Optional[int] = None,
                          available: Optional[int] = None) -> None:
     """Refuse, before any computation, a request whose signals (draws x channels x samples,
-    float64) plus one batch's solve (saved states 2n, accelerations n and channels per
-    sample, x2 for XLA temporaries) cannot fit in 80 % of the available memory."""
+    float64) plus one batch's solves (`solve_bytes`) cannot fit in 80 % of the available
+    memory."""
     from .._resources import available_memory_bytes
 
     batch = draws if batch is None else min(batch, draws)
     avail = 0.8 * (available_memory_bytes() if available is None else available)
     per_out = 8 * n_out * n_channels
-    per_solve = 2 * 8 * n_out * (3 * n_dof + n_channels)
+    per_solve = solve_bytes(n_dof, n_out, n_channels)
     need = draws * per_out + batch * per_solve
     if need > avail:
         fit = int((avail - batch * per_solve) // per_out) if batch < draws else int(avail // (per_out + per_solve))
