@@ -60,7 +60,7 @@ test-all-pythons:
 
 # Build the wheel, install it alone in an empty venv, run it from outside the source tree.
 check-wheel:
-	bash scripts/check_wheel.sh
+	PY="$(PY)" bash scripts/check_wheel.sh
 
 # Re-resolve constraints/pyX.Y.txt for LOCK_PYTHONS with the newest versions within pyproject's
 # ranges; then run test-all-pythons and commit them. 3.11 is left out by default: its file keeps
