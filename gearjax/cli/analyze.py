@@ -10,6 +10,7 @@ from typing import Optional
 import numpy as np
 import typer
 
+from .._io import check_output_path
 from .app import JsonOpt, echo_json, app
 
 
@@ -75,17 +76,22 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
     file = Path(file)
     if not file.exists():
         raise ValueError(f"FILE {file}: not found")
-    if plot is not None and not Path(plot).parent.exists():
-        raise ValueError(f"--plot {plot}: directory {Path(plot).parent} does not exist")
+    if plot is not None:
+        check_output_path(plot, "--plot")
     suffix = file.suffix.lower()
     if suffix in (".zip", ".txt"):
-        out = _phm09(file, plot)
+        reader = lambda: _phm09(file, plot)
     elif suffix == ".npz":
-        out = _npz(file, plot)
+        reader = lambda: _npz(file, plot)
     elif suffix == ".zarr" or file.is_dir():
-        out = _store(file, sample, plot)
+        reader = lambda: _store(file, sample, plot)
     else:
         raise ValueError(f"FILE {file}: unknown format (expected .zip, .txt, .npz or .zarr)")
+    try:
+        out = reader()
+    except ValueError as e:
+        msg = str(e)
+        raise ValueError(msg if msg.startswith(("--", "FILE")) else f"FILE {file}: {msg}") from None
     if as_json:
         echo_json(out)
     else:
@@ -97,11 +103,21 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
 
 def _npz(file: Path, plot: Optional[Path]) -> dict:
     """The first draw of a `gearjax simulate --out` signal file."""
-    with np.load(file, allow_pickle=False) as z:
-        if "meta" not in z:
-            raise ValueError(f"FILE {file}: not a gearjax signal file (no 'meta')")
-        meta = json.loads(str(z["meta"]))
-        chans = {k: z[k][0] for k in z.files if k not in ("t", "meta")}
+    import zipfile
+
+    try:
+        with np.load(file, allow_pickle=False) as z:
+            if "meta" not in z:
+                raise ValueError("not a gearjax signal file (no 'meta')")
+            meta = json.loads(str(z["meta"]))
+            chans = {k: z[k][0] for k in z.files if k not in ("t", "meta")}
+    except (zipfile.BadZipFile, OSError, EOFError, json.JSONDecodeError) as e:
+        raise ValueError(f"not a readable .npz signal file ({type(e).__name__})") from None
+    for key in ("speed_rps", "fs_hz"):
+        if key not in meta:
+            raise ValueError(f"{key} missing from its meta (not a gearjax signal file)")
+    if not chans or any(np.ndim(v) != 1 for v in chans.values()):
+        raise ValueError("no (draws, samples) channels (not a gearjax signal file)")
     return {"file": str(file), "kind": "simulated", "speed_rps": meta["speed_rps"],
             "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], _mesh_orders(meta.get("preset", "khk")),
                                    plot, f"{file.name}: simulated")}
