@@ -177,3 +177,57 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # contact line), and tooth-to-tooth variation (the scatter of `f_Ha`, `f_f`, `n`, the random
 # phase and roughness), which repeats only after the hunting period: this is what produces
 # the shaft-order sidebands around the mesh harmonics in notebook 05.
+
+# %% [markdown]
+# ## Replaying the group's model: its own DIN7 draw
+#
+# gearjax takes explicit per-tooth deviations too (`tooth_deviations`, `load_deviations`):
+# here the matrices of one DIN7 draw of the group's public spur model (100 rows x 17
+# pinion teeth, 100 x 38 gear teeth, in um, as that model applies them: rows uniform in
+# radius, the gear's flipped), on the `bgu_spur_17_38` preset with that model's
+# conventions (rows spread uniformly in time over the contact, spline between rows, the
+# force looked up by the nominal input angle; docs/excitation.md). Its error mesh force
+# is compared with the reference's (the 4th column of its signal) at the reference's
+# sample times, 380 per mesh period.
+
+# %%
+import gearjax as _gj
+from gearjax.mesh.deviations import deviation_conventions_for, load_deviations
+from gearjax.mesh.excitation import deviation_excitation
+from gearjax.presets import gms_options_for
+
+REF = Path(_gj.__file__).resolve().parents[1] / "tests" / "data" / "bgu-spur"
+case = "s17_38_din7_seed11"
+if (REF / f"{case}_errs_in_um.csv").is_file():
+    spur = get_preset("bgu_spur_17_38")
+    dev = load_deviations(REF / f"{case}_errs_in_um.csv", geometry=spur)
+    exc_ref_conv = deviation_excitation(spur, dev, gms_options_for("bgu_spur_17_38"),
+                                        deviation_conventions_for("bgu_spur_17_38"))
+    sig = np.fromfile(REF / f"{case}_signal_short.f32", "<f4").reshape(-1, 4).astype(float)
+    n_show = 380 * (17 if FAST else 38)                       # 1 (fast: 17 meshes) or 2 pinion revolutions
+    tau_r = np.arange(sig.shape[0]) / 380.0
+    f_gj = np.asarray(exc_ref_conv.force(tau_r))
+    f_ref = sig[:, 3]
+    diff = np.sqrt(np.mean((f_gj - f_ref) ** 2)) / np.std(f_ref)
+    fig, axes = plt.subplots(2, 1, figsize=(11, 6), constrained_layout=True)
+    axes[0].plot(tau_r[:n_show], f_ref[:n_show], lw=2.0, color="0.7", label="group's model")
+    axes[0].plot(tau_r[:n_show], f_gj[:n_show], lw=0.8, color="tab:red", label="gearjax replay")
+    axes[0].set(xlabel="mesh periods (nominal input angle)", ylabel="error mesh force [N]",
+                title=f"{case}: replayed deviations, relative RMS difference {100 * diff:.2f} %")
+    axes[0].legend(fontsize="small")
+    axes[1].plot(tau_r[:n_show], f_gj[:n_show] - f_ref[:n_show], lw=0.7)
+    axes[1].set(xlabel="mesh periods", ylabel="gearjax - reference [N]")
+    save(fig, "replay_error_force")
+    plt.show()
+    print(f"error force: reference mean {f_ref.mean():.0f} N, std {f_ref.std():.0f} N; gearjax mean "
+          f"{f_gj.mean():.0f} N, std {f_gj.std():.0f} N; RMS difference {100 * diff:.2f} % of the std")
+    assert diff < 0.02
+else:
+    print(f"reference files not found in {REF}: skipping the replay")
+
+# %% [markdown]
+# The two forces coincide (0.08 % RMS difference; what is left is gearjax's own
+# single-pair stiffness). The force jumps where a pair engages: the gear's tip meets the
+# pinion's root side with the gear tooth's deviation at its tip, `k(0) e`. How the group's
+# model and gearjax's physical default turn deviations into force, and what each
+# convention does to the vibration, is in docs/excitation.md.

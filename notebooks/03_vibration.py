@@ -153,3 +153,56 @@ ax.legend(fontsize="small")
 save(fig, "psd_modes")
 plt.show()
 print(f"notebook time {time.time() - T0:.1f} s")
+
+# %% [markdown]
+# ## DIN7 spread against the group's model
+#
+# On the `bgu_spur_17_38` preset (the group's public spur model) at 40 rps, 10 N m, the
+# reference gives the RMS of five DIN7 seeds. gearjax's own DIN7 draws are simulated with
+# the reference's deviation conventions (`ProfileErrorSpec.for_preset`: rows uniform in
+# radius, spline, the error force looked up by the nominal input angle) and with the
+# physical default (the error force at the stiffness' phase, exact Eq. 14, linear
+# noise); docs/excitation.md explains the difference (mostly the lookup phase). Full
+# mode: 10 draws of full hunting-cycle records (0.95 s, as the reference's); fast mode:
+# 2 draws of 0.1 s.
+
+# %%
+REF = Path(gearjax.__file__).resolve().parents[1] / "tests" / "data" / "bgu-spur"
+if (REF / "s17_38_din7_seeds.csv").is_file():
+    seeds = np.loadtxt(REF / "s17_38_din7_seeds.csv", delimiter=",", skiprows=1)[:, 1]
+    n_draws, dur_b = (2, 0.1) if FAST else (10, 0.95)
+    sim_b = Simulator(get_train("bgu_spur_17_38"), fs_hz=50_000.0, duration_s=dur_b, settle_s=0.25,
+                      channels=("vertical",))
+    groups = {"reference's conventions": ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7),
+              "physical conventions": ProfileErrorSpec(grade=7)}
+    rms_b = {k: np.asarray(sim_b.simulate(40.0, 10.0, spec=s, seed=0, draws=n_draws).rms_per_draw()["vertical"])
+             for k, s in groups.items()}
+    fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
+    rows = [("group's model (seeds 1-5)", seeds)] + list(rms_b.items())
+    for i, (name, v) in enumerate(rows):
+        ax.plot(np.full(len(v), i) + np.linspace(-0.1, 0.1, len(v)), v, "o", ms=6)
+        ax.hlines(np.mean(v), i - 0.25, i + 0.25, color="k")
+        print(f"{name:28s} mean {np.mean(v):6.1f} g, CV {100 * np.std(v, ddof=1) / np.mean(v):4.1f} %  "
+              + " ".join(f"{x:.1f}" for x in v))
+    ax.axhspan(seeds.min(), seeds.max(), color="0.9", zorder=0)
+    ax.set_xticks(range(len(rows)))
+    ax.set_xticklabels([r[0] for r in rows], fontsize="small")
+    ax.set(ylabel="vertical RMS [g]", title=f"bgu_spur_17_38, DIN7, 40 rps, 10 N m ({n_draws} gearjax draws, "
+                                            f"{dur_b} s each)")
+    save(fig, "din7_spread_vs_reference")
+    plt.show()
+    r_ref, r_phy = (np.mean(v) for v in rms_b.values())
+    assert r_ref > r_phy                       # the nominal lookup raises the DIN7 level
+    if not FAST:                               # full records: the reference's distribution
+        assert seeds.min() <= r_ref <= seeds.max() and abs(r_ref / seeds.mean() - 1) <= 0.05
+else:
+    print(f"reference files not found in {REF}: skipping the comparison with the group's model")
+print(f"notebook time {time.time() - T0:.1f} s")
+
+# %% [markdown]
+# With the reference's conventions gearjax's DIN7 draws fall inside the reference's seeds
+# (full mode: mean 213.9 g against 216.3 g, CV 4.2 % against 5.8 %); with the physical
+# conventions the level is about 10 % lower, below every seed: the group's model looks
+# its error force up by the prescribed motor angle while its stiffness follows the
+# pinion, so every engagement meets the deviation's force 0.025 mesh periods (the input
+# shaft's twist) away from the new pair's stiffness.

@@ -152,3 +152,82 @@ def test_iso_source_uses_each_wheels_diameter():
     tiny = KHK.replace(module_mm=0.4, bore_radius_mm=1.0)
     with pytest.raises(ValueError, match="module_mm"):
         draw_profile_errors(jax.random.key(0), tiny, spec)
+
+
+# ------------------------------------------------------------------ conventions, helix slope (issue 13)
+from gearjax.mesh.deviations import (DeviationConventions, deviation_conventions_for,  # noqa: E402
+                                     deviations_from_errors, helix_slope_tolerance_um, row_coordinates)
+
+
+def test_helix_slope_tolerance_iso1328_2013():
+    """ISO 1328-1:2013 Eq. (10): f_HbetaT = (0.05 sqrt(d) + 0.35 sqrt(b) + 4) sqrt(2)^(A-5),
+    rounded (> 10 um: integer; 5-10 um: 0.5; < 5 um: 0.1). d 43 mm, b 20 mm: the class-5
+    value 5.893 -> 6.0; class 7: 11.79 -> 12; class 3: 2.946 -> 2.9."""
+    assert helix_slope_tolerance_um(5, 43.0, 20.0) == 6.0
+    assert helix_slope_tolerance_um(7, 43.0, 20.0) == 12.0
+    assert helix_slope_tolerance_um(3, 43.0, 20.0) == 2.9
+    with pytest.raises(ValueError, match="grade"):
+        helix_slope_tolerance_um(12, 43.0, 20.0)
+
+
+def test_helix_slope_draw_leaves_the_profile_draw_unchanged():
+    """Switching f_Hbeta on draws it from its own stream: the profile terms of the same key
+    are bit-identical; f_Hbeta scatters +-10 % about the ISO value of each wheel."""
+    a = draw_profile_errors(jax.random.key(4), KHK, ProfileErrorSpec(grade=7))
+    b = draw_profile_errors(jax.random.key(4), KHK, ProfileErrorSpec(grade=7, helix_slope=True))
+    for f in ("f_Ha", "f_f", "n", "phase", "random"):
+        np.testing.assert_array_equal(getattr(a.pinion, f), getattr(b.pinion, f))
+    assert np.all(np.asarray(a.gear.f_Hbeta) == 0.0)
+    d_p = float(KHK.to_runtime().m_t) * 1e3 * 20
+    nom = helix_slope_tolerance_um(7, d_p, 20.0) * 1e-6
+    x = np.asarray(b.pinion.f_Hbeta) / nom - 1.0
+    assert np.all(np.abs(x) <= 0.1) and np.unique(x).size == 20
+    c = draw_profile_errors(jax.random.key(4), KHK, ProfileErrorSpec(grade=0, f_Hbeta_um=5.0))
+    assert not ProfileErrorSpec(grade=0, f_Hbeta_um=5.0).is_ideal
+    assert np.all(np.asarray(c.pinion.f_f) == 0) and float(jnp.max(c.gear.f_Hbeta)) <= 5.5e-6
+
+
+def test_conventions_and_presets():
+    assert DeviationConventions().analytic and not DeviationConventions.reference().analytic
+    assert deviation_conventions_for("bgu_spur_17_38") == DeviationConventions.reference()
+    assert deviation_conventions_for("bgu_spur_17_38", excitation_phase="mesh").excitation_phase == "mesh"
+    with pytest.raises(ValueError, match="unknown deviation convention"):
+        deviation_conventions_for("khk", nope=1)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(grid="arc"), "grid"), (dict(interpolation="cubic"), "interpolation"),
+    (dict(excitation_phase="state"), "excitation_phase"),
+])
+def test_bad_conventions(kw, field):
+    with pytest.raises(ValueError, match=field):
+        DeviationConventions(**kw)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(helix_slope=1), "helix_slope"), (dict(f_Hbeta_um=-1.0), "f_Hbeta_um"),
+    (dict(grade=12, helix_slope=True), "grade"), (dict(conventions="reference"), "conventions"),
+])
+def test_bad_spec_issue13(kw, field):
+    with pytest.raises(ValueError, match=field):
+        ProfileErrorSpec(**kw)
+
+
+def test_rows_of_the_reference_grid():
+    """The group's model samples Eq. 14 at 100 rows uniform in radius from the ICP to the
+    tip, with s the roll fraction (tests/data/bgu-spur/README.md): the row's ds follows
+    from its radius; the gear's "reference" rows are stored flipped."""
+    pair = SPUR.to_runtime()
+    ds = np.asarray(row_coordinates(pair, "pinion", 100, "radius"))
+    p = pair.wheel("pinion")
+    s0, s1 = (float(v) for v in pair.roll_limits())
+    rb, rt = float(p.r_base), float(p.r_tip)
+    r = np.linspace(np.sqrt(rb**2 + s0**2), rt, 100)
+    np.testing.assert_allclose(ds, (np.sqrt(r**2 - rb**2) - s0) / (s1 - s0), rtol=1e-12, atol=1e-15)
+    assert abs(ds[0]) < 1e-12 and abs(ds[-1] - 1.0) < 1e-12 and ds[10] > 0.15     # not uniform in ds
+    g_rad = np.asarray(row_coordinates(pair, "gear", 100, "radius"))
+    np.testing.assert_array_equal(np.asarray(row_coordinates(pair, "gear", 100, "reference")), g_rad[::-1])
+    # the slope of the group's seed-11 DIN7 draw fits Eq. 14 on these rows, not on uniform ds
+    e = draw_profile_errors(jax.random.key(0), SPUR, ProfileErrorSpec(grade=7, random_amplitude_um=0.0))
+    dev = deviations_from_errors(e.with_scales(f_f=0.0), SPUR, "radius")
+    np.testing.assert_allclose(np.asarray(dev.pinion[:, 2]), float(e.pinion.f_Ha[2]) * ds, rtol=1e-12, atol=1e-18)

@@ -212,3 +212,127 @@ def test_bad_input(khk):
             khk[2], draw_profile_errors(jax.random.key(0), KHK, ProfileErrorSpec(n_profile=10)))
     with pytest.raises(ValueError, match="slice_width_um"):
         mesh_excitation(KHK, err, S.GMSOptions(method=S.PaperGMS(slice_width_um=30000.0)))
+
+
+# ------------------------------------------------------------------ explicit deviations (issue 13)
+from gearjax.mesh.deviations import (DeviationConventions, ToothDeviations, deviations_from_errors,  # noqa: E402
+                                     row_positions, tooth_deviations)
+from gearjax.mesh.excitation import (deviation_excitation, deviation_quadrature_for, profile_weights)  # noqa: E402
+
+
+def test_spline_weights_are_the_not_a_knot_spline():
+    """`profile_weights(..., "spline")` is the not-a-knot cubic spline (as MATLAB/Octave
+    `spline`, the group's model): checked against scipy at off-grid points; "linear" is
+    the piecewise-linear interpolant."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(0)
+    y = rng.normal(size=(100, 3))
+    u = rng.uniform(0, 1, 57)
+    x = np.linspace(0, 1, 100)
+    w = np.asarray(profile_weights(jnp.asarray(u), 100, "spline"))
+    np.testing.assert_allclose(w @ y, CubicSpline(x, y, axis=0, bc_type="not-a-knot")(u), rtol=1e-10, atol=1e-12)
+    wl = np.asarray(profile_weights(jnp.asarray(u), 100, "linear"))
+    np.testing.assert_allclose(wl @ y[:, 0], np.interp(u, x, y[:, 0]), rtol=1e-12, atol=1e-14)
+    # a cubic is reproduced exactly by the not-a-knot spline (not by linear interpolation)
+    c = 1 + x - 2 * x**2 + 3 * x**3
+    np.testing.assert_allclose(w @ c, 1 + u - 2 * u**2 + 3 * u**3, rtol=1e-10)
+    assert np.max(np.abs(wl @ c - (1 + u - 2 * u**2 + 3 * u**3))) > 1e-5
+
+
+@pytest.mark.parametrize("opts", [SMOOTH, PAPER], ids=["smooth", "paper"])
+def test_helical_constant_deviation_is_stiffness_times_deviation(khk, opts):
+    """Deviations constant along the face width on a helical pair: a constant matrix c
+    (any coordinate, any interpolation) gives tooth curves = single-pair stiffness * c,
+    through the same Table-1 slices (paper) or loaded-width integral (smooth) as the GMS."""
+    pair, table, _, _ = khk
+    ns = S.n_slices_for(KHK, opts) if opts.mode == "paper" else None
+    for coord, interp in (("roll", "linear"), ("radius", "spline"), ("reference", "spline")):
+        dev = tooth_deviations(np.full((40, 20), 2e-6), np.full((40, 40), 1e-6), coord)
+        exc = deviation_excitation(KHK, dev, opts, DeviationConventions(interpolation=interp), table=table,
+                                   n_lead=256)
+        lam = jnp.linspace(0.0, 1.0, 256) * float(exc.lam_max)
+        k = np.asarray(single_pair(pair, table, lam, opts, ns))
+        np.testing.assert_allclose(np.asarray(exc.P[4]), 2e-6 * k, rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(exc.G[17]), 1e-6 * k, rtol=1e-9, atol=1e-6)
+
+
+def test_helical_rows_reproduce_the_exact_quadrature(khk):
+    """A draw sampled at 100 roll rows and interpolated (the deviation route) gives the
+    excitation of the exact evaluation of Eq. 14 at every slice (the analytic route) to
+    the interpolation error: 0.4 % (linear) and 0.03 % (spline) of the force RMS."""
+    pair, table, quad, err = khk
+    f0 = np.asarray(force_over_hunting_period(build_excitation(quad, err), 16)[1])
+    dev = deviations_from_errors(err, KHK, "roll")
+    rms = np.sqrt(np.mean(f0**2))
+    out = {}
+    for interp in ("linear", "spline"):
+        exc = deviation_excitation(KHK, dev, SMOOTH, DeviationConventions(interpolation=interp), table=table,
+                                   n_lead=256)
+        f = np.asarray(force_over_hunting_period(exc, 16)[1])
+        out[interp] = np.sqrt(np.mean((f - f0) ** 2)) / rms
+    assert out["linear"] < 1e-2 and out["spline"] < 2e-3 and out["spline"] < out["linear"]
+
+
+def test_row_positions_reference_path():
+    """On the reference GMS path (contact radius linear in time) the radius rows are met
+    uniformly in time, i.e. "radius" coordinates = "reference" ones with the gear flipped;
+    on the line of action they are not."""
+    pair = SPUR.to_runtime()
+    lam = jnp.linspace(0, 1, 33)
+    up, ug = row_positions(pair, lam, "radius", "reference")
+    np.testing.assert_allclose(up, lam, atol=1e-12)
+    np.testing.assert_allclose(ug, 1 - lam, atol=1e-12)
+    up2, _ = row_positions(pair, lam, "radius", "line_of_action")
+    assert np.max(np.abs(np.asarray(up2) - np.asarray(lam))) > 0.02
+    ur, ugr = row_positions(pair, lam, "reference", "line_of_action")
+    np.testing.assert_array_equal(ur, lam)
+    np.testing.assert_array_equal(ugr, lam)
+
+
+def test_helix_slope_term(khk):
+    """f_Hbeta: each slice its own offset f_Hbeta (zeta - 1/2). Helical: the tooth curve is
+    f_Hbeta sum_n k_n (zeta_n - 1/2) — checked slice by slice in paper mode, and smooth
+    mode agrees with paper mode; it grows while the contact line enters (the loaded part
+    lies at the leading end, zeta < 1/2: negative) and is antisymmetric over the pass.
+    Spur: every slice loaded at once, the sum is exactly zero."""
+    pair, table, _, _ = khk
+    hb = 3e-6
+    dev = tooth_deviations(np.zeros((20, 20)), np.zeros((20, 40)), "roll",
+                           f_Hbeta_pinion=np.full(20, hb), f_Hbeta_gear=np.zeros(40))
+    ep = deviation_excitation(KHK, dev, PAPER, table=table, n_lead=128)
+    es = deviation_excitation(KHK, dev, SMOOTH, table=table, n_lead=128)
+    ns = S.n_slices_for(KHK, PAPER)
+    lam = np.linspace(0, 1, 128) * float(ep.lam_max)
+    lam_n, k_n = S.paper_slices(pair, table, jnp.asarray(lam), PAPER, ns)
+    zeta = np.arange(1, ns + 1) * 15e-6 / float(pair.width)
+    np.testing.assert_allclose(np.asarray(ep.P[0]), hb * np.asarray(k_n) @ (zeta - 0.5), rtol=1e-9, atol=1e-9)
+    p, s = np.asarray(ep.P[0]), np.asarray(es.P[0])
+    assert np.max(np.abs(p)) > 50.0                                   # N: 94 N for 3 um on khk
+    assert np.sqrt(np.mean((p - s) ** 2)) < 0.02 * np.sqrt(np.mean(p**2))
+    assert s[10] < 0 and s[-11] > 0 and abs(np.sum(s)) < 0.05 * np.sum(np.abs(s))
+    assert np.all(np.asarray(ep.G) == 0)
+    spur = deviation_excitation(SPUR, tooth_deviations(np.zeros((20, 17)), np.zeros((20, 38)), "roll",
+                                                       f_Hbeta_pinion=np.full(17, hb)), SPUR_OPTS)
+    assert np.all(np.asarray(spur.P) == 0.0)
+
+
+def test_excitation_lookup_phase_in_the_ode():
+    """An excitation marked lookup "nominal" is evaluated at the nominal phase of the motor
+    angle, one marked "mesh" at the stiffness' phase (the pinion state); a tabulated
+    (`excitation_table`) excitation keeps its lookup."""
+    from gearjax.dynamics.ode import OdeModel, PeriodicForce
+    from gearjax.dynamics.assembly import assemble
+    from gearjax.presets import get_train
+
+    s = assemble(get_train("bgu_spur_17_38"), n_phase=64)
+    dev = tooth_deviations(np.ones((10, 17)) * 1e-6, np.zeros((10, 38)), "reference")
+    x = jnp.zeros(s.n).at[s.meshes[0].phase_dof].set(0.3)
+    for lookup, expect in (("mesh", float(s.meshes[0].phase(x))), ("nominal", 40.0 * 17 * 1e-3)):
+        exc = deviation_excitation(SPUR, dev, SPUR_OPTS, DeviationConventions(excitation_phase=lookup))
+        assert exc.lookup == lookup and PeriodicForce.from_excitation(exc, 16).lookup == lookup
+        m = OdeModel(system=s, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=(exc,))
+        tau_state = s.meshes[0].phase(x)
+        assert float(m.excitation_phase(0, tau_state, 1e-3)) == pytest.approx(expect, rel=1e-12)
+    assert OdeModel(system=s, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0),
+                    excitations=(None,)).excitation_phase(0, 0.123, 1e-3) == 0.123

@@ -1,0 +1,283 @@
+"""gearjax against the group's public spur model: every reference case gearjax can express.
+
+Usage: python scripts/compare_bgu.py [--json] [--short] [--draws N] [--conventions reference|physical]
+                                      [--ref-dir DIR]
+
+Cases (names as in the reference files, `../shared/reference/bgu-spur/`, copies in
+`tests/data/bgu-spur/`; README there), all on the `bgu_spur_17_38` preset at 40 rps, 10 N m:
+- `s17_38_ideal`: no deviations;
+- `s17_38_din7_seeds`: N random DIN7 draws (gearjax's own, seed 0) against the reference's
+  seeds (their mean; the spread is reported too);
+- `s17_38_din7_seed11`, `s17_38_slope9um`, `s17_38_form11um`: replays of the reference's own
+  deviation matrices (`load_deviations` of its `_errs_in_um.csv` / `_errs_out_um.csv`).
+The fault and eccentricity cases are listed as not yet expressible.
+
+Per case (signed relative errors gearjax / reference - 1; null where not applicable):
+rms_vrt_rel_err, rms_hrz_rel_err (RMS with the mean removed), kurtosis_rel_err (Pearson
+kurtosis of vrt; gearjax samples at 50 kHz, the reference at 258.4 kHz, so peaks of
+content above 25 kHz are sampled differently), gms_max_rel_err (the GMS maximum over the
+mesh cycle against the summary's), force_rel_rms_diff (replays: RMS of the difference
+between gearjax's error mesh force and the reference's 4th signal column, at the
+reference's sample times, over the RMS of the reference's force with its mean removed).
+
+Alignment (the README's conventions): the reference's kept record starts at a whole
+hunting cycle, where pinion tooth 1 and gear tooth 1 (column 0 of each matrix) engage at
+mesh count 0, and its error force is looked up by the nominal input angle. gearjax keeps
+its signal from settle_s = 0.25 s = 170 whole meshes on, so the replays relabel the teeth
+with `ToothDeviations.starting_at(170)`; its record then spans the same teeth as the
+reference's.
+
+By default the signals span one hunting cycle (0.95 s, 38 input revolutions, = the
+reference's kept record) and compare with the summaries; `--short` simulates 0.25 s and
+compares with the short copies (tests/test_replay.py asserts these numbers). The DIN7
+seeds are full-record RMS values, so that case always simulates 0.95 s.
+`--conventions physical` runs the deviation cases with gearjax's physical conventions
+instead of the reference's (docs/excitation.md quantifies the difference).
+Prints a table (to stderr with --json) and, with --json, one JSON object on stdout.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_REF = ROOT.parent / "shared" / "reference" / "bgu-spur"
+TEST_REF = ROOT / "tests" / "data" / "bgu-spur"
+PRESET = "bgu_spur_17_38"
+SPEED_RPS, LOAD_NM = 40.0, 10.0
+FS_REF = 258_400.0             # the reference's sampling rate [Hz]
+FS = 50_000.0                  # gearjax's
+SETTLE_S = 0.25                # 170 whole meshes at 40 rps x 17 teeth
+FULL_S, SHORT_S = 0.95, 0.25   # one hunting cycle (38 input revolutions); the short copies
+REPLAYS = ("s17_38_din7_seed11", "s17_38_slope9um", "s17_38_form11um")
+NOT_EXPRESSIBLE = ("s17_38_fault_tooth_breakage", "s17_38_fault_partial_face", "s17_38_fault_through_face",
+                   "s17_38_fault_missing_tooth", "s17_38_fault_tooth_destruction", "s17_38_eccentricity20um")
+KEYS = ("rms_vrt_rel_err", "rms_hrz_rel_err", "kurtosis_rel_err", "gms_max_rel_err", "force_rel_rms_diff")
+
+
+def read_summary(ref_dir: Path, case: str) -> dict:
+    """The numeric `key value` lines of `<case>_summary.txt`."""
+    out = {}
+    for line in (ref_dir / f"{case}_summary.txt").read_text().splitlines():
+        parts = line.split()
+        if len(parts) == 2:
+            try:
+                out[parts[0]] = float(parts[1])
+            except ValueError:
+                pass
+    return out
+
+
+def read_signal(ref_dir: Path, case: str, short: bool) -> np.ndarray:
+    """(T, 3 or 4) float64: vrt [g], hrz [g], speed [rps](, error mesh force [N]); the full
+    record when available and not short, else the 0.25 s short copy."""
+    n_col = 3 if case.endswith("_ideal") else 4
+    full, part = ref_dir / f"{case}_signal.f32", ref_dir / f"{case}_signal_short.f32"
+    if short:
+        path = part if part.is_file() else full
+    else:
+        path = full if full.is_file() else part
+    x = np.fromfile(path, "<f4").reshape(-1, n_col).astype(np.float64)
+    return x[: int(round(SHORT_S * FS_REF))] if short else x
+
+
+def kurtosis(x) -> float:
+    """Pearson kurtosis (3 for a Gaussian), as the summaries' kurtosis_vrt."""
+    x = np.asarray(x, np.float64) - np.mean(x)
+    return float(np.mean(x**4) / np.mean(x**2) ** 2)
+
+
+def rel(a, b):
+    return None if a is None or b is None else float(a) / float(b) - 1.0
+
+
+class Comparison:
+    """Runs the cases (simulators built once per duration)."""
+
+    def __init__(self, ref_dir: Path = TEST_REF, short: bool = False, draws: int = 10,
+                 conventions: str = "reference"):
+        import gearjax  # noqa: F401  (float64)
+        from gearjax.mesh.deviations import DeviationConventions, deviation_conventions_for
+        from gearjax.presets import get_preset, get_train, gms_options_for
+
+        if conventions not in ("reference", "physical"):
+            raise ValueError(f"conventions = {conventions!r} is not one of: reference, physical")
+        self.ref_dir = Path(ref_dir)
+        self.short = bool(short)
+        self.draws = int(draws)
+        self.conventions_name = conventions
+        self.conventions = (deviation_conventions_for(PRESET) if conventions == "reference"
+                            else DeviationConventions())
+        self.cfg = get_preset(PRESET)
+        self.opts = gms_options_for(PRESET)
+        self.train = get_train(PRESET)
+        self.start_mesh = int(round(SETTLE_S * SPEED_RPS * self.cfg.teeth_pinion))
+        assert abs(self.start_mesh - SETTLE_S * SPEED_RPS * self.cfg.teeth_pinion) < 1e-9
+        self._sims = {}
+        self._gms_max = None
+
+    def simulator(self, duration_s: float):
+        from gearjax.dynamics.simulate import Simulator
+
+        if duration_s not in self._sims:
+            self._sims[duration_s] = Simulator(self.train, fs_hz=FS, duration_s=duration_s, settle_s=SETTLE_S,
+                                               channels=("vertical", "horizontal"))
+        return self._sims[duration_s]
+
+    @property
+    def duration_s(self) -> float:
+        return SHORT_S if self.short else FULL_S
+
+    def gms_max(self) -> float:
+        if self._gms_max is None:
+            from gearjax.mesh.stiffness import gms_cycle
+
+            self._gms_max = float(np.max(np.asarray(gms_cycle(self.cfg, self.opts, 4096)[1])))
+        return self._gms_max
+
+    def _reference_rms(self, case: str, sig: np.ndarray) -> tuple[float, float, float]:
+        if self.short:
+            return float(np.std(sig[:, 0])), float(np.std(sig[:, 1])), kurtosis(sig[:, 0])
+        s = read_summary(self.ref_dir, case)
+        # the ideal summary has no kurtosis; its signal repeats every mesh, so the short copy's holds
+        kurt = s["kurtosis_vrt"] if "kurtosis_vrt" in s else kurtosis(sig[:, 0])
+        return s["rms_vrt_g"], s["rms_hrz_g"], kurt
+
+    def _entry(self, case: str, y: np.ndarray, sig: np.ndarray, force_diff=None) -> dict:
+        rv, rh, rk = self._reference_rms(case, sig)
+        s = read_summary(self.ref_dir, case)
+        return {"rms_vrt_rel_err": rel(np.std(y[0]), rv), "rms_hrz_rel_err": rel(np.std(y[1]), rh),
+                "kurtosis_rel_err": rel(kurtosis(y[0]), rk),
+                "gms_max_rel_err": rel(self.gms_max(), s.get("gms_max_N_per_m")),
+                "force_rel_rms_diff": force_diff,
+                "rms_vrt_g": float(np.std(y[0])), "rms_hrz_g": float(np.std(y[1])),
+                "ref_rms_vrt_g": rv, "ref_rms_hrz_g": rh}
+
+    # ------------------------------------------------------------------ cases
+    def ideal(self) -> dict:
+        case = "s17_38_ideal"
+        sim = self.simulator(self.duration_s)
+        y = np.asarray(sim.run(SPEED_RPS, LOAD_NM))
+        return self._entry(case, y, read_signal(self.ref_dir, case, self.short))
+
+    def replay_deviations(self, case: str):
+        from gearjax.mesh.deviations import load_deviations
+
+        return load_deviations(self.ref_dir / f"{case}_errs_in_um.csv", geometry=self.cfg)
+
+    def replay_force(self, case: str, sig: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(gearjax, reference) error mesh force [N] at the reference's sample times of
+        `sig` (nominal mesh phase k z_p n_in / fs_ref: exactly k / 380 here)."""
+        import jax.numpy as jnp
+
+        from gearjax.mesh.excitation import deviation_excitation
+
+        exc = deviation_excitation(self.cfg, self.replay_deviations(case), self.opts, self.conventions)
+        per_mesh = FS_REF / (SPEED_RPS * self.cfg.teeth_pinion)            # 380 samples per mesh
+        tau = np.arange(sig.shape[0]) / per_mesh
+        return np.asarray(exc.force(jnp.asarray(tau))), sig[:, 3]
+
+    def replay(self, case: str) -> dict:
+        from gearjax.mesh.excitation import deviation_excitation
+
+        sig = read_signal(self.ref_dir, case, self.short)
+        f_gj, f_ref = self.replay_force(case, sig)
+        force_diff = float(np.sqrt(np.mean((f_gj - f_ref) ** 2)) / np.std(f_ref))
+        dev = self.replay_deviations(case).starting_at(self.start_mesh)
+        exc = deviation_excitation(self.cfg, dev, self.opts, self.conventions)
+        y = np.asarray(self.simulator(self.duration_s).run(SPEED_RPS, LOAD_NM, (exc,)))
+        return self._entry(case, y, sig, force_diff)
+
+    def din7_draws(self, draws=None, conventions=None) -> np.ndarray:
+        """(draws, 2) full-record RMS [g] (vrt, hrz) of gearjax's DIN7 draws, seed 0."""
+        from gearjax.mesh.deviations import ProfileErrorSpec
+
+        spec = ProfileErrorSpec(grade=7, conventions=self.conventions if conventions is None else conventions)
+        r = self.simulator(FULL_S).simulate(SPEED_RPS, LOAD_NM, spec=spec, seed=0,
+                                             draws=self.draws if draws is None else draws)
+        return np.stack([np.std(r.channels["vertical"], axis=-1), np.std(r.channels["horizontal"], axis=-1)], -1)
+
+    def din7_seeds(self) -> dict:
+        seeds = np.loadtxt(self.ref_dir / "s17_38_din7_seeds.csv", delimiter=",", skiprows=1)
+        ref_v, ref_h = seeds[:, 1], seeds[:, 2]
+        v = self.din7_draws()
+        cv = float(np.std(v[:, 0], ddof=1) / np.mean(v[:, 0])) if len(v) > 1 else None
+        ref_cv = float(np.std(ref_v, ddof=1) / np.mean(ref_v))
+        return {"rms_vrt_rel_err": rel(np.mean(v[:, 0]), np.mean(ref_v)),
+                "rms_hrz_rel_err": rel(np.mean(v[:, 1]), np.mean(ref_h)),
+                "kurtosis_rel_err": None, "gms_max_rel_err": None, "force_rel_rms_diff": None,
+                "draws": int(len(v)), "rms_vrt_g": [float(x) for x in v[:, 0]],
+                "mean_vrt_g": float(np.mean(v[:, 0])), "ref_mean_vrt_g": float(np.mean(ref_v)),
+                "ref_seed_range_vrt_g": [float(ref_v.min()), float(ref_v.max())],
+                "inside_seed_range": bool(ref_v.min() <= np.mean(v[:, 0]) <= ref_v.max()),
+                "cv_vrt": cv, "ref_cv_vrt": ref_cv, "cv_ratio": None if cv is None else cv / ref_cv}
+
+    def run(self, cases=None) -> dict:
+        todo = ["s17_38_ideal", "s17_38_din7_seeds", *REPLAYS] if cases is None else list(cases)
+        out = {}
+        for case in todo:
+            if case == "s17_38_ideal":
+                out[case] = self.ideal()
+            elif case == "s17_38_din7_seeds":
+                out[case] = self.din7_seeds()
+            elif case in REPLAYS:
+                out[case] = self.replay(case)
+            else:
+                raise ValueError(f"case = {case!r} is not one gearjax can express; valid: "
+                                 f"s17_38_ideal, s17_38_din7_seeds, {', '.join(REPLAYS)}")
+        return {"cases": out, "not_expressible": list(NOT_EXPRESSIBLE),
+                "settings": {"preset": PRESET, "speed_rps": SPEED_RPS, "load_nm": LOAD_NM, "fs_hz": FS,
+                             "duration_s": self.duration_s, "settle_s": SETTLE_S, "short": self.short,
+                             "draws": self.draws, "conventions": self.conventions_name}}
+
+
+def table(result: dict) -> str:
+    def f(v):
+        return "     -" if v is None else f"{100 * v:+6.2f}"
+
+    lines = [f"{'case':24s} {'vrt %':>7s} {'hrz %':>7s} {'kurt %':>7s} {'gmsmax%':>7s} {'force%':>7s}"]
+    for name, e in result["cases"].items():
+        lines.append(f"{name:24s} " + " ".join(f"{f(e[k]):>7s}" for k in KEYS))
+        if "mean_vrt_g" in e:
+            lines.append(f"{'':24s} DIN7 mean {e['mean_vrt_g']:.1f} g over {e['draws']} draws (reference "
+                         f"{e['ref_mean_vrt_g']:.1f}, seeds {e['ref_seed_range_vrt_g'][0]:.1f}-"
+                         f"{e['ref_seed_range_vrt_g'][1]:.1f}); CV {100 * (e['cv_vrt'] or math.nan):.2f} % "
+                         f"(reference {100 * e['ref_cv_vrt']:.2f} %)")
+    lines.append("not yet expressible: " + ", ".join(result["not_expressible"]))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (table to stderr)")
+    ap.add_argument("--short", action="store_true", help="0.25 s against the short copies")
+    ap.add_argument("--draws", type=int, default=10, help="DIN7 draws (default 10)")
+    ap.add_argument("--conventions", default="reference", choices=("reference", "physical"))
+    ap.add_argument("--ref-dir", type=Path, default=None,
+                    help="reference folder (default ../shared/reference/bgu-spur if present, else tests/data/bgu-spur)")
+    ap.add_argument("--case", action="append", default=None, help="run only this case (repeatable)")
+    a = ap.parse_args(argv)
+    if a.draws < 1:
+        print(f"error: --draws {a.draws} is outside its valid range [1, inf)", file=sys.stderr)
+        return 2
+    ref_dir = a.ref_dir or (SHARED_REF if (SHARED_REF / "s17_38_ideal_summary.txt").is_file() else TEST_REF)
+    try:
+        res = Comparison(ref_dir, a.short, a.draws, a.conventions).run(a.case)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(table(res), file=sys.stderr)
+        print(json.dumps(res))
+    else:
+        print(table(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
