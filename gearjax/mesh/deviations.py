@@ -444,7 +444,9 @@ def _draw_jit(key, scales, z_p, z_g, tol_p, tol_g, hb, n_p, n_g, spec):
 
 def e_wheel(errors: ProfileErrors, wheel: str, tooth, ds):
     """Eq. 14: profile error [m] of `tooth` of `wheel` ("pinion"/"gear") at normalised
-    roll coordinate ds (clipped to [0, 1]); tooth (int array) and ds broadcast."""
+    roll coordinate ds (clipped to [0, 1]); tooth (int array) and ds broadcast. The random
+    term is interpolated linearly on its roll grid (`DeviationConventions.grid` "roll");
+    for a draw on the "radius" grid, `deviations_from_errors` gives its rows exactly."""
     errors.wheel(wheel)                               # validates the name
     return _e_wheel_jit(errors, wheel, jnp.asarray(tooth), jnp.asarray(ds, jnp.float64))
 
@@ -595,8 +597,8 @@ class ToothDeviations(eqx.Module):
     def starting_at(self, mesh_count: int) -> "ToothDeviations":
         """The same teeth relabelled so that column 0 of each matrix is the tooth of the
         pair engaging at integer mesh count `mesh_count` (e.g. the first mesh of a
-        simulator's kept signal: `round(fs-aligned settle_s * speed * z_p)`); columns roll
-        by mesh_count mod z."""
+        simulator's kept signal, settle_s x speed x z_p when that is a whole number:
+        170 for 0.25 s at 40 rps on 17 teeth); the columns roll by mesh_count mod z."""
         m = _checks.integer("mesh_count", mesh_count, 0, None)
         return eqx.tree_at(lambda d: (d.pinion, d.gear, d.f_Hbeta_pinion, d.f_Hbeta_gear), self,
                            (jnp.roll(self.pinion, m, axis=-1), jnp.roll(self.gear, m, axis=-1),
