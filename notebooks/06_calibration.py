@@ -140,7 +140,8 @@ else:
                                "iterations", "converged") if k in fit})
     points = pd.DataFrame(fit["points"])
     if "loso" in fit or "leave_one_speed_out" in fit:
-        lo = pd.DataFrame(fit.get("loso", fit.get("leave_one_speed_out")))
+        lo = fit.get("loso", fit.get("leave_one_speed_out"))
+        lo = pd.DataFrame(lo["rows"] if isinstance(lo, dict) else lo)
         print("leave-one-speed-out:\n", lo.to_string(index=False))
 
 fig, ax = plt.subplots(figsize=(5.5, 5), constrained_layout=True)

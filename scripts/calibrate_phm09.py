@@ -13,7 +13,7 @@ Writes gearjax/data/phm09_fit.json (fit + leave-one-speed-out check).
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 import gearjax  # noqa: F401
-from gearjax.calibrate import CalibrationConfig, _jsonable, calibrate, predict_rms
+from gearjax.calibrate import CalibrationConfig, calibrate
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE = ROOT / "gearjax" / "data" / "phm09_measured.csv"
@@ -54,7 +54,7 @@ def main(argv=None):
         print(f"  {n:18s} {res.values[n]:.4g} +- {res.std_errors[n]:.2g}")
     print(f"  Gauss-Newton condition (log-parameters): {res.hessian_condition:.3g}")
     print(res.residuals.to_string(index=False))
-    out = res.to_dict()
+    out = {}
     out["assumptions"] = {
         "T_nom_output_nm_heavy_label": T_NOM, "torque_start": torques,
         "heavy_label": "Low (slower by ~0.5 Hz, ~1.8x input RMS: labels look swapped)",
@@ -67,12 +67,12 @@ def main(argv=None):
     if not a.no_loso:
         for s_out in sorted(df["nominal_speed_hz"].unique()):
             tr = df[df["nominal_speed_hz"] != s_out]
-            r2 = calibrate(tr, CalibrationConfig(**{**cfg.__dict__, "progress": False}))
-            fit2 = r2.to_dict()
+            r2 = calibrate(tr, dataclasses.replace(cfg, progress=False))
+            model = r2.model()
             te = df[df["nominal_speed_hz"] == s_out].groupby(["load_label", "channel"])["rms_g"] \
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))
             for lab in sorted(df["load_label"].unique()):
-                p = predict_rms(fit2, "phm09_helical", float(s_out), load_label=lab, draws=a.draws, seed=0)
+                p = model.predict_rms(float(s_out), load_label=lab, draws=a.draws, seed=0)
                 for ch in ("input", "output"):
                     m = te[(lab, ch)]
                     loso.append({"left_out_speed_hz": float(s_out), "load_label": lab, "channel": ch,
@@ -86,7 +86,7 @@ def main(argv=None):
                                       "mean_abs_log_error": float(ld["log_error"].abs().mean()),
                                       "max_abs_log_error": float(ld["log_error"].abs().max())}
     out["script_wall_s"] = time.perf_counter() - t0
-    Path(a.out).write_text(json.dumps(_jsonable(out), indent=2))
+    res.save(a.out, extra=out)
     print(f"wrote {a.out}; mean |log error| {res.metrics['mean_abs_log_error']:.4f}; "
           f"end-to-end {out['script_wall_s']:.1f} s")
 

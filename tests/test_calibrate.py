@@ -97,6 +97,7 @@ def test_phm09_fit_predicts_stored_points(phm09_fit):
     model (same draws): they agree to ~2e-9 (round-off of the two routes), so 1e-6."""
     fit, pts = phm09_fit
     model = calibrated_model(FIT)
+    assert "damping_frame" not in fit and model.damping_frame == "absolute"   # the frame of fits before the key
     assert model.torque_nm_per_label == fit["torque_nm_per_label"] and model.gains == fit["gain"]
     res = model.simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
     assert res.load_nm == fit["torque_nm_per_label"]["High"] and set(res.channels) == set(fit["gain"])
@@ -148,6 +149,7 @@ def test_cli_calibrate_writes_a_loadable_fit(tmp_path, capsys, synthetic):
     summary = json.loads(capsys.readouterr().out)
     fit = json.loads(out.read_text())
     assert summary["values"] == fit["values"] and fit["loss"] < fit["loss_history"][0]
+    assert fit["damping_frame"] == "absolute"                                   # the bgu_spur_17_38 rig's
     model = calibrated_model(out)
     assert model.gains == fit["gain"] and model.preset == "bgu_spur_17_38"
     assert sorted(model.torque_nm_per_label) == ["20Nm", "5Nm"]

@@ -1,4 +1,5 @@
-"""`gearjax calibrate`: fit damping, error scales, gains (and torques) to a measured RMS table."""
+"""`gearjax calibrate`: fit damping, error scales, gains (and torques, noise floors) to a
+measured RMS table; writes the fit JSON that `gearjax simulate --params` reads."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -6,20 +7,38 @@ from typing import List, Optional
 
 import typer
 
-from .app import JsonOpt, echo_json, app
+from .._io import check_output_path
+from .app import JsonOpt, app, echo_json
+
+__all__ = ["calibrate", "plot_fit"]
+
+_MEASURED_HELP = ("CSV, one row per record and channel: the input-shaft speed [rps = Hz] in a column named "
+                  "nominal_speed_hz, speed_rps or speed_hz; load_nm [N m] and/or load_label; channel; rms_g [g] > 0; "
+                  "optional amp_o<K> [g] (order K amplitude).")
 
 
-def _parse_torques(items):
+def _parse_torques(items) -> dict:
     out = {}
     for it in items or []:
         if "=" not in it:
-            raise ValueError(f"torque = {it!r} must be LABEL=NM")
+            raise ValueError(f"--torque {it!r} must be LABEL=NM")
         k, v = it.split("=", 1)
         try:
             out[k.strip()] = float(v)
         except ValueError:
-            raise ValueError(f"torque = {it!r}: {v!r} is not a number") from None
+            raise ValueError(f"--torque {it!r}: {v!r} is not a number") from None
     return out
+
+
+def _split(text: Optional[str]) -> tuple:
+    return tuple(s.strip() for s in (text or "").split(",") if s.strip())
+
+
+def _orders(text: Optional[str]) -> tuple:
+    try:
+        return tuple(float(o) for o in _split(text))
+    except ValueError:
+        raise ValueError(f"--orders {text!r} must be a comma list of numbers") from None
 
 
 def plot_fit(residuals, path) -> None:
@@ -44,42 +63,49 @@ def plot_fit(residuals, path) -> None:
 
 
 @app.command()
-def calibrate(measured: Path = typer.Option(..., "--measured", help="CSV: speed, load_nm/load_label, channel, rms_g [, amp_oK]."),
+def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HELP),
               preset: str = typer.Option("khk", "--preset", help="Train preset."),
               free: str = typer.Option("damping,error_scale,gain", "--free",
-                                       help="Comma list of: damping, error_scale, f_Ha, f_f, random, gain, torque."),
-              out: Path = typer.Option(..., "--out", help="Fit JSON."),
+                                       help="Comma list of: damping, error_scale, f_Ha, f_f, random, gain, torque, "
+                                            "noise."),
+              out: Path = typer.Option(..., "--out", help="Fit JSON (written atomically)."),
               plot: Optional[Path] = typer.Option(None, "--plot", help="PNG: measured vs fitted."),
               torque: Optional[List[str]] = typer.Option(None, "--torque", help="LABEL=NM per load label (repeat)."),
               channels: Optional[str] = typer.Option(None, "--channels", help="Comma list of channels."),
               orders: Optional[str] = typer.Option(None, "--orders", help="Comma list of order targets (amp_oK)."),
-              grade: int = typer.Option(7, "--grade"), fs_hz: float = typer.Option(40_000.0, "--fs"),
-              duration_s: float = typer.Option(0.04, "--duration"), settle_s: float = typer.Option(0.04, "--settle"),
-              draws: int = typer.Option(2, "--draws"), seed: int = typer.Option(0, "--seed"),
+              grade: int = typer.Option(7, "--grade", help="Quality grade of the profile errors."),
+              damping_frame: Optional[str] = typer.Option(None, "--damping-frame",
+                                                          help="elastic | absolute (default: the preset's)."),
+              fs_hz: float = typer.Option(40_000.0, "--fs", help="Sampling rate [Hz]."),
+              duration_s: float = typer.Option(0.04, "--duration", help="Kept signal [s]."),
+              settle_s: float = typer.Option(0.04, "--settle", help="Discarded transient [s]."),
+              draws: int = typer.Option(2, "--draws", help="Profile-error draws per point."),
+              seed: int = typer.Option(0, "--seed", help="Random seed of the draws."),
               method: str = typer.Option("profile", "--method", help="adam | lbfgs | profile."),
-              max_iter: int = typer.Option(100, "--max-iter"),
+              max_iter: int = typer.Option(100, "--max-iter", help="Largest number of iterations."),
               as_json: bool = JsonOpt):
     """Calibrate a preset to measured RMS levels; writes the fit JSON."""
-    from ..calibrate import CalibrationConfig, calibrate as _cal
+    from ..calibrate import CalibrationConfig, calibrate as _calibrate, jsonable
 
-    fr = tuple(s.strip() for s in free.split(",") if s.strip())
-    if not fr:
-        raise ValueError("free: no parameter given")
-    cfg = CalibrationConfig(preset=preset, free=fr, grade=grade, fs_hz=fs_hz, duration_s=duration_s,
-                            settle_s=settle_s, draws=draws, seed=seed, method=method, max_iter=max_iter,
-                            torques=_parse_torques(torque) or None,
-                            channels=tuple(c.strip() for c in channels.split(",")) if channels else None,
-                            orders=tuple(float(o) for o in orders.split(",")) if orders else (),
-                            progress=not as_json)
-    res = _cal(measured, cfg)
+    check_output_path(out, "--out")
+    if plot is not None:
+        check_output_path(plot, "--plot")
+    if not measured.is_file():
+        raise ValueError(f"--measured {measured}: file not found")
+    cfg = CalibrationConfig(preset=preset, free=_split(free), grade=grade, damping_frame=damping_frame, fs_hz=fs_hz,
+                            duration_s=duration_s, settle_s=settle_s, draws=draws, seed=seed, method=method,
+                            max_iter=max_iter,
+                            torques=_parse_torques(torque) or None, channels=_split(channels) or None,
+                            orders=_orders(orders), progress=not as_json).check()
+    res = _calibrate(measured, cfg)
     res.save(out)
     if plot is not None:
         plot_fit(res.residuals, plot)
     summary = {"out": str(out), "values": res.values, "std_errors": res.std_errors, "loss": res.loss,
                "metrics": res.metrics, "hessian_condition": res.hessian_condition, "n_solves": res.n_solves,
-               "wall_s": res.wall_s, "iterations": res.iterations}
+               "wall_s": res.wall_s, "iterations": res.iterations, "converged": res.converged}
     if as_json:
-        echo_json(summary)
+        echo_json(jsonable(summary))
         return
     typer.echo(f"fit written to {out}: loss {res.loss:.4g}, mean |log err| {res.metrics['mean_abs_log_error']:.4f}, "
                f"{res.n_solves} solves, {res.wall_s:.1f} s")

@@ -1,0 +1,41 @@
+"""`calibrate`: fit the free parameters of a configuration to a measured table."""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import jax.numpy as jnp
+import numpy as np
+
+from .config import CalibrationConfig
+from .optimise import run_joint, run_profile
+from .problem import CalibrationProblem
+from .result import CalibrationResult, fit_metrics, fit_points
+from .uncertainty import gauss_newton
+
+__all__ = ["calibrate"]
+
+
+def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
+              problem: Optional[CalibrationProblem] = None) -> CalibrationResult:
+    """Fit the free parameters of `config` to the measured table (path or DataFrame), or
+    of a prepared `problem` (its config and targets; `measured` is then not read)."""
+    t0 = time.perf_counter()
+    prob = problem if problem is not None else CalibrationProblem(measured, config)
+    cfg = prob.config
+    prob.n_solves = 0
+    history: list = []
+    run = run_profile if cfg.method == "profile" else run_joint
+    u, it, conv = run(prob, jnp.asarray(prob.u0), history)
+    gn = gauss_newton(prob, u)
+    x = np.asarray(prob.to_x(u))
+    c, _ = prob.objective.coefficients(prob.params.values(u))
+    points = fit_points(prob, u, np.asarray(c[:, 1]))
+    r = gn.residuals
+    return CalibrationResult(names=list(prob.names), values={n: float(x[i]) for i, n in enumerate(prob.names)},
+                             std_errors=gn.std_errors, loss=float(np.sum(r ** 2) / prob.objective.n_rms),
+                             loss_history=history, residuals=points, n_solves=prob.n_solves,
+                             wall_s=time.perf_counter() - t0, iterations=it, converged=conv,
+                             hessian_condition=gn.condition, gn_hessian_log=gn.hessian_log,
+                             covariance=gn.covariance, config=cfg, metrics=fit_metrics(points, len(prob.names)),
+                             damping_frame=prob.damping_frame)

@@ -1,0 +1,109 @@
+"""The calibration loss as a function of the parameters and the basis statistics.
+
+Predictions per operating point p and channel c, from the combination coefficients c_p
+of the basis (`gearjax.calibrate.basis`), the gains g_c and the noise floors n_c:
+RMS^2 = g_c^2 mean_draws(c_p^T G c_p) + n_c^2 (draws power-averaged) and order amplitude
+A = g_c sqrt(mean_draws |c_p^T P|^2). The loss is the mean squared log-RMS residual over
+(point, channel) plus `order_weight` times the mean squared log-amplitude residual
+(scaled to the same count).
+"""
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .parameters import ERROR_TERMS, FIXED_VALUES, Parameters
+from .targets import Targets
+
+__all__ = ["Objective", "objective_value_and_grad"]
+
+
+class Objective(eqx.Module):
+    """Targets + parameter transforms: pure functions of the unconstrained vector u and
+    the basis statistics (G, P). A pytree: new targets of the same layout reuse the
+    compiled loss."""
+
+    log_rms: jnp.ndarray                  # (N_rms,) present targets, flattened (point, channel)
+    log_amp: jnp.ndarray                  # (N_amp,) present order targets, flattened
+    loads: object                         # (P,) fixed brake torques [N m], or None (free torques)
+    params: Parameters = eqx.field(static=True)
+    channels: tuple = eqx.field(static=True)
+    labels: tuple = eqx.field(static=True)
+    point_speed: tuple = eqx.field(static=True)
+    point_label: tuple = eqx.field(static=True)
+    rms_index: tuple = eqx.field(static=True)
+    amp_index: tuple = eqx.field(static=True)
+    split_terms: bool = eqx.field(static=True)
+    order_weight: float = eqx.field(static=True)
+
+    def __init__(self, targets: Targets, params: Parameters, split_terms: bool, order_weight: float = 1.0):
+        m, ma = np.isfinite(targets.log_rms).ravel(), np.isfinite(targets.log_amp).ravel()
+        self.log_rms = jnp.asarray(targets.log_rms.ravel()[m])
+        self.log_amp = jnp.asarray(targets.log_amp.ravel()[ma])
+        self.loads = None if targets.loads is None else jnp.asarray(targets.loads, jnp.float64)
+        self.params = params
+        self.channels = targets.channels
+        self.labels = targets.labels
+        self.point_speed = tuple(int(i) for i in targets.point_speed)
+        self.point_label = tuple(int(i) for i in targets.point_label)
+        self.rms_index = tuple(int(i) for i in np.flatnonzero(m))
+        self.amp_index = tuple(int(i) for i in np.flatnonzero(ma))
+        self.split_terms = bool(split_terms)
+        self.order_weight = float(order_weight)
+
+    @property
+    def n_rms(self) -> int:
+        return len(self.rms_index)
+
+    def coefficients(self, v: dict):
+        """(P, nb) combination coefficients of the basis and (C,) gains."""
+        if self.loads is None:
+            tq = jnp.stack([v[f"torque_{lab}"] for lab in self.labels])
+            L = tq[jnp.asarray(self.point_label)]
+        else:
+            L = self.loads
+        n = L.shape[0]
+        terms = ERROR_TERMS if self.split_terms else ("error_scale",)
+        cols = [L] + [jnp.full(n, v.get(t, FIXED_VALUES[t])) for t in terms]
+        c = jnp.stack([1.0 - sum(cols)] + cols, axis=1)            # y = b0 + sum_k c_k (b_k - b0)
+        g = jnp.stack([jnp.asarray(v.get(f"gain_{ch}", FIXED_VALUES["gain"])) for ch in self.channels])
+        return c, g
+
+    def noise(self, v: dict):
+        """(C,) additive RMS floor per channel [g]."""
+        return jnp.stack([jnp.asarray(v.get(f"noise_{ch}", FIXED_VALUES["noise"])) for ch in self.channels])
+
+    def predictions(self, u, G, P):
+        """log RMS (P, C) and log order amplitudes (P, C, O) of the points."""
+        v = self.params.values(u)
+        c, g = self.coefficients(v)
+        si = jnp.asarray(self.point_speed)
+        pw = jnp.einsum("pa,pdcab,pb->pdc", c, G[si], c).mean(axis=1)
+        log_rms = 0.5 * jnp.log(g[None] ** 2 * pw + self.noise(v)[None] ** 2)
+        amp2 = jnp.abs(jnp.einsum("pa,pdcaO->pdcO", c.astype(jnp.complex128), P[si])) ** 2
+        log_amp = 0.5 * jnp.log(amp2.mean(axis=1) + 1e-300) + jnp.log(g)[None, :, None]
+        return log_rms, log_amp
+
+    def residuals(self, u, G, P):
+        """Residuals: log-RMS ones (model - measured), then the weighted order ones."""
+        lr, la = self.predictions(u, G, P)
+        r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
+        if not self.amp_index:
+            return r
+        w = math.sqrt(self.order_weight * self.n_rms / len(self.amp_index))
+        ra = la.reshape(-1)[jnp.asarray(self.amp_index)] - self.log_amp
+        return jnp.concatenate([r, w * ra])
+
+    def loss(self, u, G, P):
+        r = self.residuals(u, G, P)
+        return jnp.sum(r ** 2) / self.n_rms
+
+
+@eqx.filter_jit
+def objective_value_and_grad(objective: Objective, u, G, P):
+    """(loss, (dloss/du, dloss/dG, dloss/dP)) for fixed basis statistics (no solves)."""
+    return jax.value_and_grad(objective.loss, argnums=(0, 1, 2))(u, G, P)

@@ -1,0 +1,132 @@
+"""`CalibrationProblem`: measured targets + parameters + basis, and the jitted loss.
+
+The loss of the unconstrained vector u (order `problem.names`) runs the basis solves for
+the damping part of u (`Basis.stats`) and evaluates the `Objective`; `value_and_grad`
+chains the objective's gradient w.r.t. (u, G, P) with the VJP of the basis statistics
+(reverse mode through the solves). The jitted functions take the problem's pytrees as
+arguments, so problems of the same structure (another table of the same layout,
+`with_measured`, the CLI) reuse the compiled code.
+"""
+from __future__ import annotations
+
+import copy
+
+import jax
+import jax.numpy as jnp
+
+from .basis import basis_stats, basis_stats_vjp, build_basis
+from .config import CalibrationConfig, train_for
+from .loss import Objective, objective_value_and_grad
+from .parameters import ERROR_TERMS, Parameters, expand_free
+from .targets import Targets, load_measured
+
+__all__ = ["CalibrationProblem"]
+
+
+def _channels(cfg: CalibrationConfig, train, df) -> tuple:
+    """The configured channels, else the preset's default channels in the table (else all)."""
+    from ..dynamics.simulate import default_channels
+
+    if cfg.channels is not None:
+        return tuple(cfg.channels)
+    have = set(df["channel"])
+    return tuple(c for c in default_channels(train) if c in have) or tuple(sorted(have))
+
+
+class CalibrationProblem:
+    """Measured targets (`targets`), free parameters (`params`), basis solves (`basis`)
+    and the loss (`objective`) of a configuration; `n_solves` counts the single-draw
+    simulations run so far (line searches approximately)."""
+
+    def __init__(self, measured, config: CalibrationConfig = CalibrationConfig()):
+        from ..dynamics.simulate import Simulator
+        from ..mesh.deviations import ProfileErrorSpec
+
+        cfg = config.check()
+        train = train_for(cfg.preset, cfg.damping_frame)
+        spec = ProfileErrorSpec(grade=cfg.grade, source=cfg.source)
+        df = load_measured(measured, cfg.channels, cfg.orders)
+        chans = _channels(cfg, train, df)
+        targets = Targets.from_table(df, chans, cfg.orders, cfg.torques, free_torque="torque" in cfg.free)
+        names = expand_free(cfg.free, chans, targets.labels, cfg.damping_groups)
+        params = Parameters.build(names, cfg.start, cfg.bounds, default_start=targets.torque_start(cfg.torques))
+        sim = Simulator(train, fs_hz=cfg.fs_hz, duration_s=cfg.duration_s, settle_s=cfg.settle_s,
+                        max_step_us=cfg.max_step_us, channels=chans, phase="nominal")
+        for s in targets.speeds:
+            sim.check_operating_point(s, 0.0)
+        n_modes = len(sim.natural_frequencies_hz)
+        if cfg.damping_groups > n_modes:
+            raise ValueError(f"damping_groups = {cfg.damping_groups} is outside its valid range [1, {n_modes}]")
+        self.config = cfg
+        self.damping_frame = train.rig.damping_frame
+        self.targets = targets
+        self.params = params
+        self.split_terms = any(t in cfg.free for t in ERROR_TERMS)
+        self.basis = build_basis(sim, targets.speeds, spec, cfg.draws, cfg.seed, self.split_terms, cfg.band_hz,
+                                 cfg.orders)
+        self.objective = Objective(targets, params, self.split_terms, cfg.order_weight)
+        self.n_solves = 0
+
+    # ------------------------------------------------------------ views
+    @property
+    def names(self) -> tuple:
+        return self.params.names
+
+    @property
+    def channels(self) -> tuple:
+        return self.targets.channels
+
+    @property
+    def points(self):
+        return self.targets.points
+
+    @property
+    def u0(self):
+        return self.params.u0
+
+    def to_u(self, x):
+        return self.params.to_u(x)
+
+    def to_x(self, u):
+        return self.params.to_x(u)
+
+    def with_measured(self, measured) -> "CalibrationProblem":
+        """A copy with other measured targets at the same speeds, load labels and channels
+        (reuses the basis and the compiled loss; for synthetic studies and resampling)."""
+        cfg = self.config
+        df = load_measured(measured, self.channels, cfg.orders)
+        targets = Targets.from_table(df, self.channels, cfg.orders, cfg.torques, free_torque="torque" in cfg.free)
+        if targets.speeds != self.targets.speeds or targets.labels != self.targets.labels:
+            raise ValueError("with_measured: speeds and load labels must match the problem's")
+        new = copy.copy(self)
+        new.targets, new.n_solves = targets, 0
+        new.objective = Objective(targets, self.params, self.split_terms, cfg.order_weight)
+        return new
+
+    # ------------------------------------------------------------ evaluations (counted)
+    def gram(self, u):
+        """Basis statistics (G, P) for the damping part of u (runs the basis solves)."""
+        self.n_solves += self.basis.solves
+        return basis_stats(self.basis, self.params.damping(jnp.asarray(u)))
+
+    def gram_vjp(self, u, cotangent):
+        """d <cotangent, (G, P)> / du (nonzero in the damping entries only)."""
+        self.n_solves += 2 * self.basis.solves
+        d, back = jax.vjp(self.params.damping, jnp.asarray(u))
+        return back(basis_stats_vjp(self.basis, d, cotangent))[0]
+
+    def loss(self, u):
+        """Loss of u (runs the basis solves)."""
+        u = jnp.asarray(u)
+        return self.objective.loss(u, *self.gram(u))
+
+    def value_and_grad(self, u):
+        """Loss and d loss / du: through the basis statistics by their VJP."""
+        u = jnp.asarray(u)
+        G, P = self.gram(u)
+        val, (gu, gG, gP) = objective_value_and_grad(self.objective, u, G, P)
+        return val, gu + self.gram_vjp(u, (gG, gP))
+
+    def residuals(self, u):
+        u = jnp.asarray(u)
+        return self.objective.residuals(u, *self.gram(u))
