@@ -129,11 +129,13 @@ def gms_options_for(name: str, mode: Optional[str] = None, slice_width_um: Optio
 def get_train(name: str, rig=None, stage: int = 0, gms: Optional[GMSOptions] = None, **geometry_overrides):
     """The preset's `TrainConfig`; geometry overrides apply to `stage` (default the first)."""
     from .dynamics.train import RigConfig, Stage, TrainConfig
+    from .mesh.deviations import DeviationConventions
 
     p = preset(name)
     _stage_index(p, stage)
     opts = gms_options_for(name) if gms is None else gms
-    stages = tuple(Stage(get_preset(name, j, **(geometry_overrides if j == stage else {})), opts)
+    conventions = DeviationConventions(**dict(p.deviations))
+    stages = tuple(Stage(get_preset(name, j, **(geometry_overrides if j == stage else {})), opts, conventions)
                    for j in range(p.n_stages))
     rig = RigConfig(**dict(p.rig)) if rig is None else rig
     return TrainConfig(stages=stages, rig=rig)

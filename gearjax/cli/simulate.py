@@ -34,6 +34,10 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
              zeta: Optional[float] = typer.Option(None, "--zeta", help="Modal damping ratio (default 0.05)."),
              contact_loss: bool = typer.Option(False, "--contact-loss", help="Clip the mesh force at separation."),
              params: Optional[Path] = typer.Option(None, "--params", help="Calibrated fit (JSON) to apply."),
+             deviations: Optional[Path] = typer.Option(
+                 None, "--deviations", help="Per-tooth profile deviations (.npz from save_deviations, or a "
+                                            "<case>_errs_in_um.csv beside its _errs_out_um.csv) [um]; replaces "
+                                            "the random draws."),
              out: Optional[Path] = typer.Option(None, "--out", help="Signals (.npz)."),
              plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG): signal and spectrum."),
              as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
@@ -50,6 +54,8 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
             raise ValueError(f"{given[0]} cannot be combined with --params (the fit fixes it)")
         if stage != 0:
             raise ValueError("--stage cannot be combined with --params (the fit fixes the geometry)")
+        if deviations is not None:
+            raise ValueError("--deviations cannot be combined with --params (the fit draws its own errors)")
         return _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json)
     if load_label is not None:
         raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
@@ -64,6 +70,8 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     fs_ = _checks.number("fs_hz", _DEFAULTS["fs"] if fs is None else fs, 0.0, 1e8, lo_open=True, unit="Hz")
     dur = _checks.number("duration_s", _DEFAULTS["duration_s"] if duration_s is None else duration_s, 0.0, 1e5,
                          lo_open=True, unit="s")
+    if deviations is not None and (grade is not None or source is not None or draws != 1):
+        raise ValueError("--deviations replaces the random draws: do not combine it with --grade, --source or --draws")
     grade = _DEFAULTS["grade"] if grade is None else grade
     source = _DEFAULTS["source"] if source is None else source
     load = _DEFAULTS["load_nm"] if load_nm is None else load_nm
@@ -72,14 +80,26 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     _checks.integer("draws", draws, 1, None)
     check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
     train = base if zeta is None else get_train(preset, rig=RigConfig(zeta=zeta), stage=stage, **geometry.fields())
+    excitations = None
+    if deviations is not None:
+        from ..mesh.deviations import load_deviations
+        from ..mesh.excitation import train_excitations
+
+        try:
+            dev = load_deviations(deviations, geometry=train.stages[stage].geometry)
+        except (ValueError, OSError) as e:
+            raise ValueError(f"--deviations {deviations}: {str(e).splitlines()[0]}") from None
+        excitations = train_excitations(train, dev, train.stages[stage].deviations, stage=stage)
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
                     settle_s=settle_s, contact_loss=contact_loss)
-    res = sim.simulate(speed_rps, load, spec=spec, seed=seed, draws=draws)
+    res = sim.simulate(speed_rps, load, spec=spec, seed=seed, draws=draws, excitations=excitations)
     res = type(res)(t=res.t, channels=res.channels, fs_hz=res.fs_hz, speed_rps=res.speed_rps, load_nm=res.load_nm,
-                    meta={**res.meta, "preset": preset, "grade": grade, "source": source,
-                          "geometry_overrides": geometry.fields()})
-    _report(res, preset, f"grade {grade}", out, plot, as_json)
+                    meta={**res.meta, "preset": preset, "grade": None if deviations else grade,
+                          "source": None if deviations else source, "geometry_overrides": geometry.fields(),
+                          **({"deviations": str(deviations)} if deviations else {})})
+    _report(res, preset, f"deviations {Path(deviations).name}" if deviations else f"grade {grade}", out, plot,
+            as_json)
 
 
 def _report(res, preset, what, out, plot, as_json, extra=None):

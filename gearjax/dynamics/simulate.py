@@ -244,7 +244,8 @@ class Simulator(eqx.Module):
     # ---------------------------------------------------------------- excitations
     def draw_excitations(self, keys, spec):
         """Batched excitations (one per stage, leading axis = draws) for typed keys (B,);
-        stage j uses `gearjax.random.stage_keys(keys, j)`. None when the spec is ideal."""
+        stage j uses `gearjax.random.stage_keys(keys, j)`. None when the spec is ideal. The
+        deviation conventions are the spec's, or (spec.conventions None) the stage's."""
         from ..mesh.deviations import ProfileErrorSpec
         from ..mesh.excitation import draw_excitations, quadrature_for
 
@@ -255,8 +256,9 @@ class Simulator(eqx.Module):
             return None
         out = []
         for j, st in enumerate(self.train.stages):
-            q = _quadrature(st.geometry, st.gms, spec.n_profile)
-            exc = draw_excitations(stage_keys(keys, j), st.geometry, spec, st.gms, quad=q)
+            spec_j = spec if spec.conventions is not None else dataclasses.replace(spec, conventions=st.deviations)
+            q = _quadrature(st.geometry, st.gms, spec.n_profile, spec_j.conventions)
+            exc = draw_excitations(stage_keys(keys, j), st.geometry, spec_j, st.gms, quad=q)
             out.append(exc if self.n_per_mesh is None else _tabulate(exc, self.n_per_mesh))
         return tuple(out)
 
@@ -407,13 +409,13 @@ def _tabulate(exc, n_per_mesh: int):
 _QUADS: dict = {}
 
 
-def _quadrature(geometry, gms, n_profile: int):
+def _quadrature(geometry, gms, n_profile: int, conventions):
     """Draw-independent excitation quadrature of a stage (a small bounded cache)."""
     from ..mesh.excitation import quadrature_for
 
-    key = (geometry, gms, n_profile)
+    key = (geometry, gms, n_profile, conventions)
     if key not in _QUADS:
         if len(_QUADS) >= 16:
             _QUADS.pop(next(iter(_QUADS)))
-        _QUADS[key] = quadrature_for(geometry, gms, n_profile=n_profile)
+        _QUADS[key] = quadrature_for(geometry, gms, n_profile=n_profile, conventions=conventions)
     return _QUADS[key]

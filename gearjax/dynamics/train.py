@@ -16,6 +16,7 @@ import numpy as np
 
 from .. import _checks
 
+from ..mesh.deviations import DeviationConventions
 from ..mesh.geometry import GearPairConfig
 from ..mesh.stiffness import GMSOptions
 
@@ -75,10 +76,13 @@ class RigConfig:
 
 @dataclasses.dataclass(frozen=True)
 class Stage:
-    """One gear mesh of a train: geometry and GMS options."""
+    """One gear mesh of a train: geometry, GMS options, and the conventions by which its
+    profile deviations become the excitation force (physical by default; a preset's
+    from `gearjax.presets`, e.g. the group's model's for `bgu_spur_17_38`)."""
 
     geometry: GearPairConfig
     gms: GMSOptions = GMSOptions()
+    deviations: DeviationConventions = DeviationConventions()
 
 
 @dataclasses.dataclass(frozen=True)

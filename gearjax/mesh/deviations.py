@@ -176,7 +176,7 @@ class ProfileErrorSpec:
     random_amplitude_um: Optional[float] = None
     helix_slope: bool = False
     f_Hbeta_um: Optional[float] = None
-    conventions: DeviationConventions = DeviationConventions()
+    conventions: Optional[DeviationConventions] = None
 
     def __post_init__(self):
         if self.source not in SOURCES:
@@ -217,8 +217,9 @@ class ProfileErrorSpec:
         if self.helix_slope and self.f_Hbeta_um is None and int(g) != 0 and not 1 <= int(g) <= 11:
             raise ValueError(f"grade = {g} is outside its valid range [1, 11] for helix_slope (ISO 1328-1:2013 "
                              f"classes); give f_Hbeta_um")
-        if not isinstance(self.conventions, DeviationConventions):
-            raise ValueError(f"conventions must be a DeviationConventions, got {type(self.conventions).__name__}")
+        if self.conventions is not None and not isinstance(self.conventions, DeviationConventions):
+            raise ValueError(f"conventions must be a DeviationConventions or None (the train's), "
+                             f"got {type(self.conventions).__name__}")
 
     @classmethod
     def ideal(cls) -> "ProfileErrorSpec":

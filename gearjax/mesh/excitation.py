@@ -713,7 +713,7 @@ def draw_excitations(keys, geometry: GearPairConfig, spec: ProfileErrorSpec = Pr
         raise ValueError(f"geometry must be a GearPairConfig, got {type(geometry).__name__}")
     if not isinstance(spec, ProfileErrorSpec):
         raise ValueError(f"spec must be a ProfileErrorSpec, got {type(spec).__name__}")
-    conv = spec.conventions
+    conv = _conventions(spec.conventions)
     if conv.analytic:
         if not isinstance(quad, ExcitationQuadrature):
             quad = quadrature_for(geometry, options, n_lead=n_lead, n_fine=n_fine, n_profile=spec.n_profile,
