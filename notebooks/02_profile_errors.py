@@ -22,7 +22,6 @@
 # `GEARJAX_FAST=1`: same content (it is cheap); `GEARJAX_FIG_DIR`: save the figures.
 
 # %%
-import os
 import time
 from pathlib import Path
 
@@ -37,14 +36,7 @@ from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation, 
 from gearjax.presets import get_preset
 from gearjax.mesh.tolerances import profile_tolerances
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

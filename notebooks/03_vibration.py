@@ -23,7 +23,6 @@
 # automatic settling of 7 time constants, 0.2 s).
 
 # %%
-import os
 import time
 from pathlib import Path
 
@@ -39,14 +38,7 @@ from gearjax.signals import welch_psd
 from gearjax.dynamics.simulate import SimResult, Simulator
 from gearjax.presets import get_train
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

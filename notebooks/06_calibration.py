@@ -30,7 +30,6 @@
 
 # %%
 import json
-import os
 import time
 from pathlib import Path
 
@@ -42,14 +41,7 @@ import gearjax
 from gearjax.calibrate import CalibrationConfig, calibrate
 from gearjax.plots.signals import plot_rms_vs_speed
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

@@ -26,7 +26,6 @@
 # (64 samples of 0.2 s).
 
 # %%
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -37,14 +36,7 @@ import numpy as np
 import gearjax
 from gearjax import datasets
 
-FAST = os.environ.get("GEARJAX_FAST", "0") == "1"
-FIG_DIR = os.environ.get("GEARJAX_FIG_DIR")
-
-
-def save(fig, name):
-    if FIG_DIR:
-        Path(FIG_DIR).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(FIG_DIR) / f"{name}.png", dpi=130, bbox_inches="tight")
+from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()
