@@ -14,7 +14,7 @@
 # # 03 — Vibration signals: ideal vs DIN7 (Fig. 11), natural frequencies and modes
 #
 # The 13-DOF model (Eq. 1) of the `khk` train (the reconstructed KHK pair on the rig of the
-# group's spur model) is integrated by `gearjax.simulate.Simulator` with exact modal
+# group's spur model) is integrated by `gearjax.dynamics.simulate.Simulator` with exact modal
 # propagators. We compare an ideal profile with a DIN7 draw (Fig. 11), then look at the
 # natural frequencies and mode shapes of the cycle-averaged system, which explain where
 # the signals' energy sits.
@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import gearjax  # noqa: F401
-from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.mesh.deviations import ProfileErrorSpec, DeviationConventions
 from gearjax.dynamics.assembly import modal_basis
 from gearjax.signals import welch_psd
 from gearjax.dynamics.simulate import SimResult, Simulator
@@ -166,7 +166,7 @@ if (REF / "s17_38_din7_seeds.csv").is_file():
     sim_b = Simulator(get_train("bgu_spur_17_38"), fs_hz=50_000.0, duration_s=dur_b, settle_s=0.25,
                       channels=("vertical",))
     groups = {"reference's conventions": ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7),
-              "physical conventions": ProfileErrorSpec(grade=7)}
+              "physical conventions": ProfileErrorSpec(grade=7, conventions=DeviationConventions())}
     rms_b = {k: np.asarray(sim_b.simulate(40.0, 10.0, spec=s, seed=0, draws=n_draws).rms_per_draw()["vertical"])
              for k, s in groups.items()}
     fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)

@@ -56,16 +56,14 @@ def main(argv=None):
         wr = csv.DictWriter(f, fieldnames=list(rows[0]))
         wr.writeheader()
         wr.writerows(rows)
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from gearjax.plots.gms import save_atomic
+    from gearjax._io import save_figure
 
     p = [r for r in rows if r["mode"] == "paper"]
     s = [r for r in rows if r["mode"] == "smooth"]
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4), constrained_layout=True)
+    ax = fig.subplots(1, 2)
     ax[0].loglog([r["evaluations"] for r in p], [r["error"] * 100 for r in p], "o-", label="paper (slices)")
     ax[0].loglog([r["evaluations"] for r in s], [r["error"] * 100 for r in s], "s-", label="smooth (table points)")
     ax[0].axhline(1.0, color="grey", ls="--", lw=0.8)
@@ -78,7 +76,7 @@ def main(argv=None):
     ax[1].set_xlabel("slices per mm")
     ax[1].set_ylabel("time per GMS [ms]")
     ax[1].set_title("(b) compute time, paper mode")
-    save_atomic(fig, out / "convergence.png")
+    save_figure(fig, out / "convergence.png")
     for r in rows:
         print(r)
 

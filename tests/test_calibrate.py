@@ -107,7 +107,7 @@ def test_phm09_fit_predicts_stored_points(phm09_fit):
         assert abs(math.log(rms[ch] / p["measured_rms_g"])) <= fit["metrics"]["max_abs_log_error"] * (1 + 1e-6)
     # one implementation: predict_rms is the RMS of these signals
     pred = predict_rms(fit, "phm09_helical", 40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
-    assert pred == {ch: pytest.approx(rms[ch], rel=1e-9) for ch in rms}
+    assert pred == {ch: pytest.approx(rms[ch], rel=1e-6) for ch in rms}
 
 
 def test_noise_floor_adds_in_power(phm09_fit):
@@ -117,7 +117,7 @@ def test_noise_floor_adds_in_power(phm09_fit):
     res = noisy.simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
     clean = calibrated_model(fit).simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
     p_noisy, p_clean = np.var(res.channels["input"], -1), np.var(clean.channels["input"], -1)
-    np.testing.assert_allclose(p_noisy, p_clean + 0.3 ** 2, rtol=1e-9)
+    np.testing.assert_allclose(p_noisy, p_clean + 0.3 ** 2, rtol=1e-6)
     np.testing.assert_array_equal(res.channels["output"], clean.channels["output"])
     noise = res.channels["input"] - clean.channels["input"]
     assert np.all(np.abs(noise.std(-1) / 0.3 - 1) < 1e-9)

@@ -129,7 +129,7 @@ def test_simulate_out_plot_then_analyze(tmp_path, capsys):
 
 
 def test_demo_fast(tmp_path, capsys):
-    assert main(["demo", "--fast", "--out", str(tmp_path / "out")]) == 0
+    assert main(["demo", "--fast", "--out", str(tmp_path / "out"), "--json"]) == 0
     out = _json(capsys)
     files = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert files == ["khk_gms.png", "khk_signal_din7.npz", "khk_signal_din7.png", "khk_signal_ideal.npz",

@@ -18,13 +18,30 @@ def _force(cfg, load_nm):
     return load_nm / (float(pair.wheel("gear").r_base) * math.cos(float(pair.beta_b)))
 
 
-def test_uncrowned_gms_unchanged_and_crowning_needs_a_load():
+def test_vanishing_crowning_tends_to_the_uncrowned_gms_and_needs_a_load():
+    """Crowning of 1e-6 um under 10 N m: every slice is in contact (the gap is far below
+    the deflection) and the loaded GMS equals the unloaded one to 1e-5 (the 32-point
+    Gauss-Legendre quadrature of the kinked k' table: 1.3e-6 achieved); assembling an
+    uncrowned train adds no crowned-mesh data (its GMS stays load-independent)."""
     cfg = get_preset("khk")
     _, k0 = gms_cycle(cfg)
-    _, k1 = gms_cycle(cfg.replace(crowning_um=0.0), load_nm=None)
-    np.testing.assert_array_equal(np.asarray(k0), np.asarray(k1))
+    _, k1 = gms_cycle(cfg.replace(crowning_um=1e-6), load_nm=10.0)
+    np.testing.assert_allclose(np.asarray(k1), np.asarray(k0), rtol=1e-5)
+    from gearjax.dynamics.assembly import assemble
+
+    assert assemble(get_train("khk")).meshes[0].crown is None
+    assert assemble(get_train("khk", crowning_um=1.0)).meshes[0].crown is not None
     with pytest.raises(ValueError, match="load_nm"):
         gms_cycle(cfg.replace(crowning_um=5.0))
+
+
+def test_spur_paper_mode_matches_smooth():
+    """A crowned spur pair in paper mode (every slice at the same profile height, each with
+    its gap) agrees with smooth mode pointwise within 4 slice widths / face width."""
+    cfg = get_preset("bgu_spur_17_38", crowning_um=20.0)
+    ks = np.asarray(gms_cycle(cfg, GMSOptions(), 128, load_nm=10.0)[1])
+    kp = np.asarray(gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=15.0)), 128, load_nm=10.0)[1])
+    assert np.max(np.abs(kp / ks - 1)) < 4 * 15e-6 / 15e-3
 
 
 def test_spur_single_contact_closed_form():

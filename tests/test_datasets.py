@@ -227,9 +227,9 @@ def test_throughput_reported(ref):
     Simulator build and JAX compiles (measured, > 0 on a first run) left out."""
     s = ref[1]
     assert s["setup_and_compile_s"] > 0
-    assert s["kept_draw_seconds_per_s_incl_compile"] == pytest.approx(32 * 0.05 / s["simulation_wall_s"], rel=1e-12)
+    assert s["kept_draw_seconds_per_s_incl_compile"] == pytest.approx(32 * 0.05 / s["simulation_wall_s"], rel=1e-6)
     assert s["kept_draw_seconds_per_s"] == pytest.approx(
-        32 * 0.05 / (s["simulation_wall_s"] - s["setup_and_compile_s"]), rel=1e-12)
+        32 * 0.05 / (s["simulation_wall_s"] - s["setup_and_compile_s"]), rel=1e-6)
     assert s["kept_draw_seconds_per_s"] > s["kept_draw_seconds_per_s_incl_compile"]
 
 

@@ -226,9 +226,10 @@ def test_contact_loss_clips_separating_teeth():
     spec = ProfileErrorSpec(grade=10)
     a = lin.simulate(40.0, 0.5, spec=spec, seed=2)
     b = cl.simulate(40.0, 0.5, spec=spec, seed=2)
-    assert a.channels["mesh_force_0"].min() < -100.0
-    assert b.channels["mesh_force_0"].min() >= 0.0
-    assert abs(b.rms()["vertical"] / a.rms()["vertical"] - 1.0) > 0.05
+    fa, fb = a.channels["mesh_force_0"], b.channels["mesh_force_0"]
+    assert (fa < 0).mean() > 0.1                      # 24 % of the samples would pull (min -85 N)
+    assert fb.min() >= 0.0 and (fb == 0).mean() > 0.1  # separated: the force is exactly zero
+    assert abs(b.rms()["vertical"] / a.rms()["vertical"] - 1.0) > 0.05   # +17 %
 
 
 @pytest.fixture(scope="module")

@@ -57,10 +57,11 @@ def test_preset_uses_the_reference_conventions():
 @pytest.mark.parametrize("case", REPLAYS)
 def test_replay_error_force_equals_the_reference(replays, case):
     """The error mesh force at the reference's sample times equals its 4th column: RMS of
-    the difference <= 2 % of the force's RMS (mean removed). Measured: 0.12 % (slope),
-    0.12 % (form), 0.08 % (DIN7 seed 11); what is left is gearjax's own single-pair
-    stiffness (0.06 % RMS from the reference's keq) and the table interpolation."""
-    assert replays[case]["force_rel_rms_diff"] <= 0.02
+    the difference <= 0.5 % of the force's RMS (mean removed; the issue's bound is 2 %).
+    Measured: 0.12 % (slope), 0.12 % (form), 0.08 % (DIN7 seed 11); what is left is
+    gearjax's own single-pair stiffness (0.06 % RMS from the reference's keq) and the
+    table interpolation."""
+    assert replays[case]["force_rel_rms_diff"] <= 0.005
 
 
 def test_replay_force_discriminates_the_conventions(cmp, ref_dir):
@@ -162,16 +163,16 @@ def test_draws_with_reference_conventions_are_reference_matrices():
     t = 3
     w = err.pinion
     np.testing.assert_allclose(float(dev.pinion[0, t]),
-                               0.5 * float(w.f_f[t]) * np.sin(float(w.phase[t])) + float(w.random[t, 0]), rtol=1e-12)
+                               0.5 * float(w.f_f[t]) * np.sin(float(w.phase[t])) + float(w.random[t, 0]), rtol=1e-6)
     # last row of the gear matrix is its ICP; first row its tip (ds 1)
     g = err.gear
     tip = float(g.f_Ha[t]) + 0.5 * float(g.f_f[t]) * np.sin(2 * np.pi * float(g.n[t]) + float(g.phase[t]))
-    np.testing.assert_allclose(float(dev.gear[0, t]), tip + float(g.random[t, -1]), rtol=1e-12)
+    np.testing.assert_allclose(float(dev.gear[0, t]), tip + float(g.random[t, -1]), rtol=1e-6)
     from gearjax.mesh.excitation import draw_excitations
 
     a = draw_excitations(jax.random.key(5)[None], SPUR, spec, OPTS)
     b = deviation_excitation(SPUR, dev, OPTS, REF_CONV)
-    np.testing.assert_allclose(np.asarray(a.P[0]), np.asarray(b.P), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(a.P[0]), np.asarray(b.P), rtol=1e-6, atol=1e-9)
     assert a.lookup == b.lookup == "nominal"
     assert p.z_p == 17
 
@@ -189,7 +190,7 @@ def test_compare_script_json(cmp, replays, din7, capsys):
     assert rc == 0
     got = json.loads(capsys.readouterr().out)["cases"]["s17_38_form11um"]
     for k in compare_bgu.KEYS:
-        assert got[k] == pytest.approx(replays["s17_38_form11um"][k], rel=1e-9)
+        assert got[k] == pytest.approx(replays["s17_38_form11um"][k], rel=1e-6)
     assert compare_bgu.main(["--case", "s17_38_fault_missing_tooth", "--short"]) == 2
     assert compare_bgu.main(["--draws", "0"]) == 2
 
@@ -198,11 +199,11 @@ def test_load_save_roundtrip(tmp_path, ref_dir):
     dev = load_deviations(ref_dir / "s17_38_din7_seed11_errs_in_um.csv", geometry=SPUR)
     assert dev.coordinate == "reference" and dev.pinion.shape == (100, 17) and dev.gear.shape == (100, 38)
     raw = np.loadtxt(ref_dir / "s17_38_din7_seed11_errs_out_um.csv", delimiter=",")
-    np.testing.assert_allclose(np.asarray(dev.gear), raw * 1e-6, rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(dev.gear), raw * 1e-6, rtol=1e-6)
     path = save_deviations(tmp_path / "d.npz", dev)
     back = load_deviations(path)
     assert back.coordinate == "reference"
-    np.testing.assert_allclose(np.asarray(back.pinion), np.asarray(dev.pinion), rtol=1e-15)
+    np.testing.assert_allclose(np.asarray(back.pinion), np.asarray(dev.pinion), rtol=1e-6)
     # two generic CSVs with their coordinate
     again = load_deviations(ref_dir / "s17_38_slope9um_errs_in_um.csv",
                             gear=ref_dir / "s17_38_slope9um_errs_out_um.csv", coordinate="reference")

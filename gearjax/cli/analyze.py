@@ -119,7 +119,8 @@ def _npz(file: Path, plot: Optional[Path]) -> dict:
     if not chans or any(np.ndim(v) != 1 for v in chans.values()):
         raise ValueError("no (draws, samples) channels (not a gearjax signal file)")
     return {"file": str(file), "kind": "simulated", "speed_rps": meta["speed_rps"],
-            "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], _mesh_orders(meta.get("preset", "khk")),
+            "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"],
+                                   _mesh_orders(meta.get("preset", "khk"), meta.get("geometry_overrides") or {}),
                                    plot, f"{file.name}: simulated")}
 
 
@@ -140,13 +141,14 @@ def _store(file: Path, sample: int, plot: Optional[Path]) -> dict:
                                    plot, f"{file.name} sample {sample}")}
 
 
-def _mesh_orders(preset: str):
-    """Input-shaft orders of the mesh harmonics of a preset (for tables and plots)."""
+def _mesh_orders(preset: str, overrides: Optional[dict] = None):
+    """Input-shaft orders of the mesh harmonics of a preset, with the geometry overrides a
+    simulation used (for tables and plots)."""
     from ..presets import get_train
 
     try:
-        train = get_train(preset)
-    except ValueError:
+        train = get_train(preset, **(overrides or {}))
+    except (ValueError, TypeError):
         return [16, 32, 48]
     z1 = train.stages[0].geometry.teeth_pinion
     orders = [z1 * k for k in (1, 2, 3)]

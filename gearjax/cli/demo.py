@@ -11,7 +11,7 @@ import numpy as np
 import typer
 
 from .._io import save_figure, write_json, write_npz
-from .app import PresetOpt, app, echo_json
+from .app import JsonOpt, PresetOpt, app, echo_json
 
 __all__ = ["run_demo"]
 
@@ -57,8 +57,16 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
 @app.command()
 def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."),
          preset: str = PresetOpt,
-         fast: bool = typer.Option(False, "--fast", help="Short signals (0.05 s) for a quick check.")):
+         fast: bool = typer.Option(False, "--fast", help="Short signals (0.05 s) for a quick check."),
+         as_json: bool = JsonOpt):
     """The main job on the default preset: GMS, ideal and DIN7 signals, figures and a summary under OUT."""
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: exists and is not a directory")
-    echo_json(run_demo(preset, out, duration_s=0.05 if fast else 0.2))
+    summary = run_demo(preset, out, duration_s=0.05 if fast else 0.2)
+    if as_json:
+        echo_json(summary)
+        return
+    rms = summary["simulation"]["cases"]
+    typer.echo(f"{preset}: GMS mean {summary['gms_mean_N_per_m']:.4g} N/m; vertical RMS ideal "
+               f"{rms['ideal']['rms_g']['vertical']:.4g} g, DIN7 {rms['din7']['rms_g']['vertical']:.4g} g; "
+               f"{len(summary['figures'])} figures and {preset}_summary.json in {out}")

@@ -49,7 +49,7 @@ def errors(preset: str = PresetOpt, stage: int = StageOpt,
     import jax
     import numpy as np
 
-    from ..mesh.deviations import ProfileErrorSpec, draw_profile_errors
+    from ..mesh.deviations import ProfileErrorSpec, deviation_conventions_for, draw_profile_errors
     from ..mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
     from ..presets import get_preset, gms_options_for
 
@@ -59,9 +59,10 @@ def errors(preset: str = PresetOpt, stage: int = StageOpt,
         check_output_path(plot, "--plot")
     opts = gms_options_for(preset, mode=mode)
     opts.check_against(cfg)
-    spec = ProfileErrorSpec(grade=grade, source=source)
+    conventions = deviation_conventions_for(preset)             # the preset's (bgu: the reference's)
+    spec = ProfileErrorSpec(grade=grade, source=source, conventions=conventions)
     err = draw_profile_errors(jax.random.key(seed), cfg, spec)
-    exc = mesh_excitation(cfg, err, opts)
+    exc = mesh_excitation(cfg, err, opts, conventions=conventions)
     _, f = force_over_hunting_period(exc, n_per_mesh)
     f = np.asarray(f)
     tp, tg = spec.tolerances(cfg)

@@ -60,7 +60,6 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     if load_label is not None:
         raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
     from ..dynamics.simulate import Simulator
-    from ..dynamics.train import RigConfig
     from ..mesh.deviations import ProfileErrorSpec
     from ..presets import get_train
 
@@ -79,7 +78,13 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     base = get_train(preset, stage=stage, **geometry.fields())
     _checks.integer("draws", draws, 1, None)
     check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
-    train = base if zeta is None else get_train(preset, rig=RigConfig(zeta=zeta), stage=stage, **geometry.fields())
+    from ..dynamics.simulate import check_operating_point
+    from ..random import check_seed
+
+    check_operating_point(base, fs_, speed_rps, load)
+    check_seed(seed)
+    train = base if zeta is None else get_train(preset, rig=base.rig.replace(zeta=zeta), stage=stage,
+                                                **geometry.fields())
     excitations = None
     if deviations is not None:
         from ..mesh.deviations import load_deviations

@@ -220,8 +220,7 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None) -> System:
     r = rig.shaft_radius_mm * 1e-3
     k_in = _torsion_k(r, rig.shaft_length_in_mm * 1e-3, G)
     k_out = _torsion_k(r, rig.shaft_length_out_mm * 1e-3, G)
-    first, last = train.wheel_names[0] if len(train.stages) == 2 else "pinion", \
-        train.wheel_names[-1] if len(train.stages) == 2 else "gear"
+    first, last = train.input_wheel, train.output_wheel
     pin = ix("theta", first)
     K0[pin, pin] += k_in                      # motor spring to the prescribed motor angle
     out = ix("theta", last)

@@ -28,11 +28,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
+from .._cache import BoundedCache
 from ..random import check_seed, draw_keys, stage_keys
 from .assembly import System, assemble, natural_frequencies, with_damping
 from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
-from .train import TrainConfig
+from .train import TrainConfig, check_zeta
 
 __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
            "solve_bytes", "G_ACC"]
@@ -82,8 +83,7 @@ def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple
     dn = train.dof_names
     n = len(dn)
     wheels = train.wheel_names
-    first = wheels[0] if len(train.stages) == 2 else "pinion"
-    last = wheels[-1] if len(train.stages) == 2 else "gear"
+    first, last = train.input_wheel, train.output_wheel
 
     def row(entries):
         r = np.zeros(n)
@@ -164,9 +164,7 @@ class Simulator(eqx.Module):
         if excitation_table is not None:
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
-            z = np.atleast_1d(np.asarray(zeta, dtype=float))
-            if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
-                raise ValueError(f"zeta = {zeta!r} is outside its valid range [0, 1)")
+            check_zeta(zeta)
         n_out = int(round(dur * fs))
         if n_out < 2:
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
@@ -319,6 +317,11 @@ class Simulator(eqx.Module):
         self.check_memory(draws, min(chunk, draws))
         if excitations is None:
             excitations = self.draw_excitations(draw_keys(seed, np.arange(draws)), spec)
+        else:
+            lead = {np.shape(v)[0] for e in excitations if e is not None for v in jax.tree_util.tree_leaves(e)}
+            if lead != {draws}:
+                raise ValueError(f"draws = {draws} does not match the excitations' batch axis {sorted(lead)} "
+                                 f"(give one excitation per draw)")
         outs = []
         for a in range(0, draws, chunk):
             b = min(draws, a + chunk)
@@ -406,16 +409,12 @@ def _tabulate(exc, n_per_mesh: int):
     return _tabulate_jit(exc, n_per_mesh)
 
 
-_QUADS: dict = {}
+_QUADS = BoundedCache(16)
 
 
 def _quadrature(geometry, gms, n_profile: int, conventions):
     """Draw-independent excitation quadrature of a stage (a small bounded cache)."""
     from ..mesh.excitation import quadrature_for
 
-    key = (geometry, gms, n_profile, conventions)
-    if key not in _QUADS:
-        if len(_QUADS) >= 16:
-            _QUADS.pop(next(iter(_QUADS)))
-        _QUADS[key] = quadrature_for(geometry, gms, n_profile=n_profile, conventions=conventions)
-    return _QUADS[key]
+    return _QUADS.get((geometry, gms, n_profile, conventions),
+                      lambda: quadrature_for(geometry, gms, n_profile=n_profile, conventions=conventions))

@@ -25,6 +25,14 @@ __all__ = ["RigConfig", "Stage", "TrainConfig", "WHEEL_DOFS"]
 WHEEL_DOFS = ("x", "y", "z", "theta", "phi", "psi")
 
 
+def check_zeta(zeta, name: str = "zeta"):
+    """A modal damping ratio in [0, 1): a float, or a tuple with one per mode."""
+    z = np.atleast_1d(np.asarray(zeta, dtype=float))
+    if z.ndim != 1 or not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
+        raise ValueError(f"{name} = {zeta!r} is outside its valid range [0, 1)")
+    return float(z[0]) if np.ndim(zeta) == 0 else tuple(float(v) for v in z)
+
+
 @dataclasses.dataclass(frozen=True)
 class RigConfig:
     """Test-rig parameters (SI units unless the name says otherwise).
@@ -64,9 +72,7 @@ class RigConfig:
             object.__setattr__(self, name, _checks.number(name, getattr(self, name), 0.0, None, lo_open=True))
         _checks.choice("damping", self.damping, ("modal", "rayleigh"))
         _checks.choice("damping_frame", self.damping_frame, ("elastic", "absolute"))
-        z = np.atleast_1d(np.asarray(self.zeta, dtype=float))
-        if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
-            raise ValueError(f"zeta = {self.zeta!r} is outside its valid range [0, 1)")
+        object.__setattr__(self, "zeta", check_zeta(self.zeta))
         for name in ("rayleigh_alpha", "rayleigh_beta"):
             object.__setattr__(self, name, _checks.number(name, getattr(self, name), 0.0, None))
 
@@ -101,6 +107,16 @@ class TrainConfig:
         if len(self.stages) == 1:
             return ("gear", "pinion")
         return ("input_pinion", "intermediate_gear", "intermediate_pinion", "output_gear")
+
+    @property
+    def input_wheel(self) -> str:
+        """The wheel on the input (motor) shaft."""
+        return self.mesh_wheels()[0][0]
+
+    @property
+    def output_wheel(self) -> str:
+        """The wheel on the output (brake) shaft."""
+        return self.mesh_wheels()[-1][1]
 
     @property
     def dof_names(self) -> tuple:

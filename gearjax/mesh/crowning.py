@@ -19,6 +19,11 @@ to the face centre and the loaded width, hence the GMS, grows with the load.
 Smooth mode integrates the active interval with 32-point Gauss-Legendre quadrature on
 the contact line (exact bounds from the parabola: differentiable in load, crowning and
 geometry); paper mode sums the Table-1 slices with their own gaps.
+
+Scope: the loaded GMS and its offset replace the unloaded ones in the mesh force; the
+profile-error excitation (sum_n k_n e_n) still weights the slices with the unloaded
+(full-face) stiffness, and the modal damping and natural frequencies use the unloaded
+mean stiffness (the linear split of `dynamics.assembly.MeshData.k_lin`).
 """
 from __future__ import annotations
 
@@ -47,11 +52,14 @@ class CrownedMesh(eqx.Module):
     options: GMSOptions
     n_pairs: int = eqx.field(static=True)
     n_slices: typing.Optional[int] = eqx.field(static=True)
+    spur: bool = eqx.field(static=True, default=False)
 
 
 def crowned_mesh(pair: GearPair, table: StiffnessTable, options: GMSOptions, n_pairs: int,
                  n_slices: typing.Optional[int]) -> CrownedMesh:
-    return CrownedMesh(pair=pair, table=table, options=options, n_pairs=n_pairs, n_slices=n_slices)
+    """Built from a concrete pair (its helix angle decides the spur branch of paper mode)."""
+    return CrownedMesh(pair=pair, table=table, options=options, n_pairs=n_pairs, n_slices=n_slices,
+                       spur=float(pair.beta) == 0.0)
 
 
 def _gap(pair: GearPair, zeta):
@@ -85,10 +93,18 @@ def _pair_force_smooth(cm: CrownedMesh, lam_lead, delta):
 
 
 def _pair_force_paper(cm: CrownedMesh, lam_lead, delta):
-    lam_n, k_n = paper_slices(cm.pair, cm.table, lam_lead, cm.options, cm.n_slices)
+    """Paper mode: the Table-1 slices, each with its own gap; a spur pair (r = 0) has
+    every slice at lam_lead (in contact for lam_lead in [0, 1])."""
+    pair = cm.pair
     ws = cm.options.slice_width_um * 1e-6
-    zeta = jnp.arange(1, cm.n_slices + 1) * ws / cm.pair.width
-    gap = _gap(cm.pair, zeta)
+    zeta = jnp.arange(1, cm.n_slices + 1) * ws / pair.width          # slice n's axial fraction
+    gap = _gap(pair, zeta)
+    if cm.spur:
+        inside = (lam_lead >= 0.0) & (lam_lead <= 1.0)
+        k_n = jnp.where(inside[..., None], ws * cm.table.value(jnp.clip(lam_lead, 0.0, 1.0))[..., None], 0.0)
+        k_n = jnp.broadcast_to(k_n, lam_lead.shape + (cm.n_slices,))
+    else:
+        _, k_n = paper_slices(pair, cm.table, lam_lead, cm.options, cm.n_slices)
     d = delta[..., None]
     return jnp.sum(k_n * jnp.maximum(d - gap, 0.0), -1), jnp.sum(k_n * (d > gap), -1)
 

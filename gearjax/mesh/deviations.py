@@ -197,6 +197,8 @@ class ProfileErrorSpec:
                     isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
                     for v in vals):
                 raise ValueError(f"n_cycles = {nc!r} must be None, a number > 0 or a (pinion, gear) pair")
+            object.__setattr__(self, "n_cycles", tuple(float(v) for v in vals) if isinstance(nc, (tuple, list))
+                               else float(nc))
         n = self.n_profile
         if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= 100_000:
             raise ValueError(f"n_profile = {n!r} is outside its valid range [2, 100000]")

@@ -3,7 +3,7 @@
 Every slice n of every tooth pair in contact is a spring k_n loaded by the summed profile
 error of its two flanks, e_n = e_pinion(ds_p(lam_n)) + e_gear(ds_g(lam_n)) (Eqs. 14-17),
 where lam_n is the slice's position on the transverse path of contact (see
-`gearjax.stiffness`). Errors are constant along the face width, so slice n of a pair
+`gearjax.mesh.stiffness`). Errors are constant along the face width, so slice n of a pair
 whose leading slice is at lam_lead sits at lam_n = lam_lead - zeta_n r,
 r = eps_beta / eps_alpha, and only k'(lam_n) and e(lam_n) enter.
 
@@ -57,6 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
+from .._cache import BoundedCache
 from .deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
                          _geometry_numbers, draw_profile_errors, e_wheel, profile_coordinates, row_coordinates,
                          row_positions)
@@ -217,12 +218,7 @@ def excitation_quadrature(pair: GearPair, table: StiffnessTable, options: GMSOpt
 
     if spur:
         inside = (lam_lead >= 0.0) & (lam_lead <= 1.0)
-        if options.mode == "paper":
-            ws = options.slice_width_um * 1e-6
-            w_spur = jnp.floor(W / ws + 1e-9) * ws
-        else:
-            w_spur = W
-        k = jnp.where(inside, w_spur * table.value(lam_lead), 0.0)
+        k = jnp.where(inside, options.method.spur_width(pair) * table.value(lam_lead), 0.0)
         ds = jnp.stack(profile_coordinates(pair, jnp.clip(lam_lead, 0.0, 1.0), options.path))
         Qt = jnp.diag(k)
         kind = "nodes"
@@ -332,10 +328,7 @@ def _static_geometry(geometry, options: GMSOptions):
     else:
         raise ValueError(f"geometry must be a GearPairConfig or GearPair, got {type(geometry).__name__}")
     n_pairs = default_n_pairs(float(pair.eps_gamma)) + 1
-    n_slices = None
-    if options.mode == "paper":
-        n_slices = int(math.floor(width_mm * 1e3 / options.slice_width_um + 1e-9))
-    return pair, n_pairs, n_slices, spur
+    return pair, n_pairs, options.method.n_slices(width_mm), spur
 
 
 def _table_options(options: GMSOptions) -> GMSOptions:
@@ -354,10 +347,9 @@ def table_for(pair: GearPair, options: GMSOptions = GMSOptions()) -> StiffnessTa
 
 
 def _check_size(name, v, lo, hi, optional=False):
-    if optional and v is None:
-        return
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        raise ValueError(f"{name} = {v!r} is outside its valid range [{lo}, {hi}]")
+    if isinstance(v, float):
+        raise ValueError(f"{name} must be an integer, got {v!r}")
+    _checks.integer(name, v, lo, hi, optional=optional)
 
 
 _quad_jit = eqx.filter_jit(excitation_quadrature)
@@ -485,12 +477,7 @@ def deviation_quadrature(pair: GearPair, table: StiffnessTable, options: GMSOpti
 
     if spur:
         inside = (lam_lead >= 0.0) & (lam_lead <= 1.0)
-        if options.mode == "paper":
-            ws = options.slice_width_um * 1e-6
-            w_spur = jnp.floor(W / ws + 1e-9) * ws
-        else:
-            w_spur = W
-        k = jnp.where(inside, w_spur * table.value(lam_lead), 0.0)
+        k = jnp.where(inside, options.method.spur_width(pair) * table.value(lam_lead), 0.0)
         R = jnp.stack([(B * k[:, None]).T for B in weights(jnp.clip(lam_lead, 0.0, 1.0))])
         hb = jnp.zeros(n_lead, jnp.float64)
     elif options.mode == "smooth":
@@ -516,7 +503,7 @@ def deviation_quadrature(pair: GearPair, table: StiffnessTable, options: GMSOpti
 
 
 _dev_quad_jit = eqx.filter_jit(deviation_quadrature)
-_DEV_QUADS: dict = {}
+_DEV_QUADS = BoundedCache(16)
 
 
 def default_n_lead(n_points: int) -> int:
@@ -539,21 +526,15 @@ def deviation_quadrature_for(geometry, options: GMSOptions = GMSOptions(), n_poi
     _check_size("n_fine", n_fine, 8, 100_000, optional=True)
     _checks.choice("coordinate", coordinate, PROFILE_COORDINATES)
     _checks.choice("interpolation", interpolation, ("linear", "spline"))
-    key = None
+    def make():
+        pair, n_pairs, n_slices, spur = _static_geometry(geometry, options)
+        tab = table_for(pair, options) if table is None else table
+        return _dev_quad_jit(pair, tab, options, n_slices, n_lead, n_fine, n_points, n_pairs, spur, coordinate,
+                             interpolation)
+
     if isinstance(geometry, GearPairConfig) and table is None:
-        key = (geometry, options, n_points, coordinate, interpolation, n_lead, n_fine)
-        if key in _DEV_QUADS:
-            return _DEV_QUADS[key]
-    pair, n_pairs, n_slices, spur = _static_geometry(geometry, options)
-    if table is None:
-        table = table_for(pair, options)
-    q = _dev_quad_jit(pair, table, options, n_slices, n_lead, n_fine, n_points, n_pairs, spur, coordinate,
-                      interpolation)
-    if key is not None:
-        if len(_DEV_QUADS) >= 16:
-            _DEV_QUADS.pop(next(iter(_DEV_QUADS)))
-        _DEV_QUADS[key] = q
-    return q
+        return _DEV_QUADS.get((geometry, options, n_points, coordinate, interpolation, n_lead, n_fine), make)
+    return make()
 
 
 def _rows_from_errors(dq: DeviationQuadrature, errors: ProfileErrors):
