@@ -1,7 +1,7 @@
 """Per-tooth profile deviations of both wheels: random draws (paper Sec. 2.6, Eqs. 14-17)
 and explicit (measured or replayed) deviation matrices.
 
-Random draws. For each tooth of each wheel (model-notes Sec. 3):
+Random draws. For each tooth of each wheel (paper Sec. 2.6; the per-tooth scatter as the group's public spur model, arXiv:2410.05073):
 
     e(ds) = f_Ha ds + (f_f / 2) sin(2 pi n ds + phi) + Err rand(ds)        (Eq. 14)
 
@@ -264,7 +264,7 @@ class ProfileErrorSpec:
         """Nominal sine cycles n of a wheel with z teeth."""
         nc = self.n_cycles
         if nc is None:
-            return 2.5 if z < 20 else 3.5           # reference rule of thumb (refdigest Sec. 6)
+            return 2.5 if z < 20 else 3.5           # the group's spur model's rule of thumb (arXiv:2410.05073)
         if isinstance(nc, (tuple, list)):
             return float(nc[0] if which == "pinion" or len(nc) == 1 else nc[1])
         return float(nc)
