@@ -19,14 +19,33 @@ try:
 except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
     __version__ = "0+unknown"
 
-from .dynamics.simulate import SimResult, Simulator  # noqa: E402
-from .dynamics.train import RigConfig, Stage, TrainConfig  # noqa: E402
-from .mesh.deviations import ProfileErrorSpec, draw_profile_errors  # noqa: E402
-from .mesh.geometry import GearPair, GearPairConfig  # noqa: E402
-from .mesh.stiffness import (GMSOptions, PaperGMS, SmoothGMS, gms_cycle, mesh_stiffness,  # noqa: E402
-                             stiffness_table)
-from .presets import PRESETS, get_preset, get_train, gms_options_for  # noqa: E402
-from .random import draw_keys  # noqa: E402
+# The public API, imported on first use (PEP 562) so that `import gearjax` and the command
+# line stay fast: a bad argument is refused before diffrax, xarray or zarr are even loaded.
+_API = {
+    "SimResult": "dynamics.simulate", "Simulator": "dynamics.simulate",
+    "RigConfig": "dynamics.train", "Stage": "dynamics.train", "TrainConfig": "dynamics.train",
+    "ProfileErrorSpec": "mesh.deviations", "draw_profile_errors": "mesh.deviations",
+    "GearPair": "mesh.geometry", "GearPairConfig": "mesh.geometry",
+    "GMSOptions": "mesh.stiffness", "PaperGMS": "mesh.stiffness", "SmoothGMS": "mesh.stiffness",
+    "gms_cycle": "mesh.stiffness", "mesh_stiffness": "mesh.stiffness", "stiffness_table": "mesh.stiffness",
+    "PRESETS": "presets", "get_preset": "presets", "get_train": "presets", "gms_options_for": "presets",
+    "draw_keys": "random",
+}
+
+
+def __getattr__(name):
+    if name in _API:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_API[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'gearjax' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))
+
 
 __all__ = ["GearPairConfig", "GearPair", "GMSOptions", "SmoothGMS", "PaperGMS", "gms_cycle", "mesh_stiffness",
            "stiffness_table", "PRESETS", "get_preset", "get_train", "gms_options_for", "ProfileErrorSpec",

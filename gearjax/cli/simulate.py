@@ -59,13 +59,12 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
         return _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json)
     if load_label is not None:
         raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
-    from ..dynamics.simulate import Simulator
-    from ..mesh.deviations import ProfileErrorSpec
-    from ..presets import get_train
-
-    from ..dynamics.simulate import check_request_memory, default_channels
     from .. import _checks
+    from ..dynamics.limits import check_operating_point, check_request_memory, default_channels
+    from ..presets import get_train
+    from ..random import check_seed
 
+    # every check before anything is built or allocated (no solver is imported until here)
     fs_ = _checks.number("fs_hz", _DEFAULTS["fs"] if fs is None else fs, 0.0, 1e8, lo_open=True, unit="Hz")
     dur = _checks.number("duration_s", _DEFAULTS["duration_s"] if duration_s is None else duration_s, 0.0, 1e5,
                          lo_open=True, unit="s")
@@ -74,15 +73,16 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     grade = _DEFAULTS["grade"] if grade is None else grade
     source = _DEFAULTS["source"] if source is None else source
     load = _DEFAULTS["load_nm"] if load_nm is None else load_nm
-    spec = ProfileErrorSpec(grade=grade, source=source)
-    base = get_train(preset, stage=stage, **geometry.fields())
     _checks.integer("draws", draws, 1, None)
-    check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
-    from ..dynamics.simulate import check_operating_point
-    from ..random import check_seed
-
-    check_operating_point(base, fs_, speed_rps, load)
     check_seed(seed)
+    base = get_train(preset, stage=stage, **geometry.fields())
+    check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
+    check_operating_point(base, fs_, speed_rps, load)
+
+    from ..dynamics.simulate import Simulator
+    from ..mesh.deviations import ProfileErrorSpec
+
+    spec = ProfileErrorSpec(grade=grade, source=source)
     train = base if zeta is None else get_train(preset, rig=base.rig.replace(zeta=zeta), stage=stage,
                                                 **geometry.fields())
     excitations = None

@@ -33,6 +33,7 @@ from ..random import check_seed, draw_keys, stage_keys
 from .assembly import System, assemble, natural_frequencies, with_damping
 from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
+from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
 from .train import TrainConfig, check_zeta
 
 __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
@@ -43,12 +44,6 @@ G_ACC = 9.81   # m/s^2 per g, as the group's model
 # Largest request a Simulator accepts: int32 indexing of the time grid, and a signal
 # buffer that a machine holds (per draw: channels x samples float64).
 MAX_SAMPLES = 2**31 - 1
-
-
-def default_channels(train: TrainConfig) -> tuple:
-    if len(train.stages) == 1:
-        return ("vertical", "horizontal", "axial")
-    return ("input", "output")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -340,44 +335,6 @@ class Simulator(eqx.Module):
     def check_memory(self, draws: int, batch: Optional[int] = None) -> None:
         """Refuse a request whose signals cannot fit in memory (before any computation)."""
         check_request_memory(self.system.n, self.n_out, len(self.channel_names), draws, batch)
-
-
-def check_operating_point(train: TrainConfig, fs_hz: float, speed_rps, load_nm) -> tuple[float, float]:
-    """Validate an operating point for a train sampled at fs_hz (no Simulator needed):
-    speed in (0, 1000] rps, load in [0, 1e6] N m, and fs at least twice the third mesh
-    harmonic of the first stage. Returns (speed, load) as floats."""
-    speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
-    load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
-    f_mesh = speed * train.stages[0].geometry.teeth_pinion
-    if fs_hz < 6 * f_mesh:
-        raise ValueError(f"fs_hz = {fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
-                         f"(twice the third mesh harmonic at {speed:g} rps)")
-    return speed, load
-
-
-def solve_bytes(n_dof: int, n_out: int, n_channels: int) -> int:
-    """Memory one draw's solve holds [bytes]: saved states (2n), accelerations (n) and
-    channels per kept sample, float64, x2 for XLA's temporaries."""
-    return 2 * 8 * n_out * (3 * n_dof + n_channels)
-
-
-def check_request_memory(n_dof: int, n_out: int, n_channels: int, draws: int, batch: Optional[int] = None,
-                         available: Optional[int] = None) -> None:
-    """Refuse, before any computation, a request whose signals (draws x channels x samples,
-    float64) plus one batch's solves (`solve_bytes`) cannot fit in 80 % of the available
-    memory."""
-    from .._resources import available_memory_bytes
-
-    batch = draws if batch is None else min(batch, draws)
-    avail = 0.8 * (available_memory_bytes() if available is None else available)
-    per_out = 8 * n_out * n_channels
-    per_solve = solve_bytes(n_dof, n_out, n_channels)
-    need = draws * per_out + batch * per_solve
-    if need > avail:
-        fit = int((avail - batch * per_solve) // per_out) if batch < draws else int(avail // (per_out + per_solve))
-        raise ValueError(f"draws = {draws} is outside its valid range [1, {max(fit, 1)}] for this machine's "
-                         f"memory ({need / 2**30:.3g} GiB needed, {avail / 2**30:.3g} GiB usable); "
-                         f"stream large requests through `gearjax dataset`")
 
 
 def _check_grid(n_lead: int, n_out: int, steps: int, fs: float) -> None:

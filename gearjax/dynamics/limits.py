@@ -1,0 +1,54 @@
+"""Limits of a simulation request, checked on the host before anything is built or
+allocated (light: no solver imports, so the command line refuses bad input quickly)."""
+from __future__ import annotations
+
+from typing import Optional
+
+from .. import _checks
+from .train import TrainConfig
+
+__all__ = ["default_channels", "check_operating_point", "solve_bytes", "check_request_memory"]
+
+
+def default_channels(train: TrainConfig) -> tuple:
+    if len(train.stages) == 1:
+        return ("vertical", "horizontal", "axial")
+    return ("input", "output")
+
+
+def check_operating_point(train: TrainConfig, fs_hz: float, speed_rps, load_nm) -> tuple[float, float]:
+    """Validate an operating point for a train sampled at fs_hz (no Simulator needed):
+    speed in (0, 1000] rps, load in [0, 1e6] N m, and fs at least twice the third mesh
+    harmonic of the first stage. Returns (speed, load) as floats."""
+    speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
+    load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
+    f_mesh = speed * train.stages[0].geometry.teeth_pinion
+    if fs_hz < 6 * f_mesh:
+        raise ValueError(f"fs_hz = {fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
+                         f"(twice the third mesh harmonic at {speed:g} rps)")
+    return speed, load
+
+
+def solve_bytes(n_dof: int, n_out: int, n_channels: int) -> int:
+    """Memory one draw's solve holds [bytes]: saved states (2n), accelerations (n) and
+    channels per kept sample, float64, x2 for XLA's temporaries."""
+    return 2 * 8 * n_out * (3 * n_dof + n_channels)
+
+
+def check_request_memory(n_dof: int, n_out: int, n_channels: int, draws: int, batch: Optional[int] = None,
+                         available: Optional[int] = None) -> None:
+    """Refuse, before any computation, a request whose signals (draws x channels x samples,
+    float64) plus one batch's solves (`solve_bytes`) cannot fit in 80 % of the available
+    memory."""
+    from .._resources import available_memory_bytes
+
+    batch = draws if batch is None else min(batch, draws)
+    avail = 0.8 * (available_memory_bytes() if available is None else available)
+    per_out = 8 * n_out * n_channels
+    per_solve = solve_bytes(n_dof, n_out, n_channels)
+    need = draws * per_out + batch * per_solve
+    if need > avail:
+        fit = int((avail - batch * per_solve) // per_out) if batch < draws else int(avail // (per_out + per_solve))
+        raise ValueError(f"draws = {draws} is outside its valid range [1, {max(fit, 1)}] for this machine's "
+                         f"memory ({need / 2**30:.3g} GiB needed, {avail / 2**30:.3g} GiB usable); "
+                         f"stream large requests through `gearjax dataset`")
