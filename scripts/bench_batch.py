@@ -1,0 +1,212 @@
+"""Benchmark: batched throughput in kept draw-seconds per wall second (B draws x the kept
+duration, over the wall time of one batched call; the settling lead is part of the cost),
+compile time reported separately (first call minus steady state), all in one run:
+
+- "modal": `gearjax.dynamics.modal.ModalSolver.run_batch` (float64, and float32);
+- "previous": `Simulator.run_batch` (dense ETDRK4 at the default 10 us step);
+- "rk4": a plain batched RK4 in JAX written here: the same assembled system with dense
+  n x n matrices (M^-1 K0, M^-1 C), the mesh as k_m(tau) (h0 h0^T + E[z^2] h1 h1^T) plus
+  the profile force from a hunting-period table (one gather each per stage, nominal
+  phase), lax.scan over fixed steps no longer than the explicit-stability limit
+  2.5 / w_max of the preset's highest mode (about 1.4 us for khk, whose tilt modes are at
+  273 kHz), accelerations out at every sample;
+- "rk4_spur_6.25us": the issue's reference baseline, the same RK4 on bgu_spur_17_38
+  (ideal profile, highest mode 69.6 kHz) at 6.25 us steps.
+Profile-error draws (DIN grade --grade) are made once, outside the timings (their cost is
+reported as draw_s).
+
+    python scripts/bench_batch.py [--preset khk --grade 7 --batch 256 --duration 1 --fs 50000]
+                                  [--workers 1] [--prev-batch 64] [--skip previous,rk4] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import gearjax  # noqa: E402,F401
+from _bench import block, machine  # noqa: E402
+from gearjax.dynamics.modal import ModalSolver  # noqa: E402
+from gearjax.dynamics.ode import PeriodicForce  # noqa: E402
+from gearjax.dynamics.simulate import Simulator  # noqa: E402
+from gearjax.mesh.deviations import ProfileErrorSpec  # noqa: E402
+from gearjax.presets import get_train  # noqa: E402
+from gearjax.random import draw_keys  # noqa: E402
+
+SPEED, LOAD = 40.0, 10.0
+
+
+def timed(fn, repeats):
+    t0 = time.perf_counter()
+    block(fn())
+    first = time.perf_counter() - t0
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        block(fn())
+        runs.append(time.perf_counter() - t0)
+    return first, float(np.median(runs))
+
+
+def split_run(fn, batch, workers, *arrays):
+    """Run fn on `workers` equal slices of the batch in threads (XLA releases the GIL)."""
+    if workers == 1:
+        return fn(*arrays)
+    n = batch // workers
+    parts = [jax.tree_util.tree_map(lambda a: a[i * n:(i + 1) * n], arrays) for i in range(workers)]
+    with ThreadPoolExecutor(workers) as ex:
+        return [f.result() for f in [ex.submit(lambda p: block(fn(*p)), p) for p in parts]]
+
+
+# ---------------------------------------------------------------- plain RK4 baseline
+
+def rk4_runner(sim: Simulator, table, h_max: float):
+    """A plain batched RK4 of the simulator's system (nominal phase, dense matrices)."""
+    s = sim.system
+    n = s.n
+    steps = max(1, int(math.ceil(1.0 / (sim.fs_hz * h_max) - 1e-9)))
+    h = 1.0 / (sim.fs_hz * steps)
+    Mi = 1.0 / s.mass
+    K0 = Mi[:, None] * s.K0
+    C = Mi[:, None] * s.C
+    meshes = [(Mi * m.h0, m.h0, Mi * m.h1, m.h1, m.ez2, m.gms, float(m.speed_ratio * m.teeth_driver))
+              for m in s.meshes]
+    r = s.speed_ratio
+    motor = np.zeros(n)
+    motor[s.motor_dof] = float(s.motor_k) * float(Mi[s.motor_dof])
+    brake = np.zeros(n)
+    brake[s.brake_dof] = -float(np.sign(r[s.brake_dof])) * float(Mi[s.brake_dof])
+    Cv = (s.C @ r) * Mi if s.damping_frame == "elastic" else np.zeros(n)
+    rows = sim.rows                                    # (n_ch, n) accelerations -> channels
+    n_total = (sim.n_lead + sim.n_out) * steps
+
+    @jax.jit
+    def run(speed, load, tabs):
+        B = speed.shape[0]
+        w = 2 * jnp.pi * speed
+
+        def acc(t, x, v):
+            a = -(K0 @ x) - C @ v + (motor[:, None] * (w * t)[None] + Cv[:, None] * w[None]
+                                    + brake[:, None] * load[None])
+            for j, (mh0, h0, mh1, h1, ez2, gms, zr) in enumerate(meshes):
+                tau = speed * zr * t
+                k = jnp.interp(jnp.mod(tau, 1.0) * gms.shape[0], jnp.arange(gms.shape[0] + 1),
+                               jnp.concatenate([gms, gms[:1]]))
+                e = 0.0 if tabs[j] is None else jax.vmap(lambda tb, tt: tb.force(tt))(tabs[j], tau)
+                a = a - mh0[:, None] * (k * (h0 @ x) + e)[None] - mh1[:, None] * (k * ez2 * (h1 @ x))[None]
+            return a
+
+        def step(carry, i):
+            x, v = carry
+            t = i * h
+            k1x, k1v = v, acc(t, x, v)
+            k2x, k2v = v + 0.5 * h * k1v, acc(t + 0.5 * h, x + 0.5 * h * k1x, v + 0.5 * h * k1v)
+            k3x, k3v = v + 0.5 * h * k2v, acc(t + 0.5 * h, x + 0.5 * h * k2x, v + 0.5 * h * k2v)
+            k4x, k4v = v + h * k3v, acc(t + h, x + h * k3x, v + h * k3v)
+            x1 = x + h / 6 * (k1x + 2 * k2x + 2 * k3x + k4x)
+            v1 = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            return (x1, v1), None
+
+        def sample(carry, k):
+            carry, _ = jax.lax.scan(step, carry, k * steps + jnp.arange(steps))
+            x, v = carry
+            return carry, rows @ acc((k + 1) * steps * h, x, v)
+
+        x0 = jnp.zeros((n, B))
+        v0 = jnp.asarray(r)[:, None] * w[None]
+        _, out = jax.lax.scan(sample, (x0, v0), jnp.arange(sim.n_lead + sim.n_out - 1))
+        return out[sim.n_lead - 1:]
+
+    return run, steps, h, n_total
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="khk")
+    ap.add_argument("--grade", type=int, default=7)
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--fs", type=float, default=50_000.0)
+    ap.add_argument("--workers", type=int, default=1, help="threads over equal slices of the batch")
+    ap.add_argument("--prev-batch", type=int, default=64, help="batch of the previous solver")
+    ap.add_argument("--rk4-batch", type=int, default=256)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--skip", default="", help="comma list of: previous, rk4, float32")
+    ap.add_argument("--json", action="store_true", help="print only the JSON document")
+    a = ap.parse_args(argv)
+    skip = set(filter(None, a.skip.split(",")))
+    train = get_train(a.preset)
+    sim = Simulator(train, fs_hz=a.fs, duration_s=a.duration)
+    spec = ProfileErrorSpec(grade=a.grade) if a.grade else ProfileErrorSpec.ideal()
+    rows = []
+    t0 = time.perf_counter()
+    exc = sim.draw_excitations(draw_keys(0, np.arange(a.batch)), spec)
+    block(exc)
+    draw_s = time.perf_counter() - t0
+    sp, ld = np.full(a.batch, SPEED), np.full(a.batch, LOAD)
+    common = {"preset": a.preset, "grade": a.grade, "fs_hz": a.fs, "kept_s": a.duration,
+              "settle_s": sim.settle_s}
+
+    def row(name, batch, first, steady, **kw):
+        rows.append({"solver": name, "batch": batch, "workers": kw.pop("workers", 1), **common,
+                     "compile_s": round(first - steady, 2), "steady_s": round(steady, 3),
+                     "kept_draw_s_per_s": round(batch * a.duration / steady, 2), **kw})
+
+    for dtype in ("float64",) + (() if "float32" in skip else ("float32",)):
+        solver = ModalSolver(sim, dtype=dtype)
+        f = lambda sp_, ld_, e_: solver.run_batch(sp_, ld_, e_)
+        first, steady = timed(lambda: split_run(f, a.batch, a.workers, sp, ld, exc), a.repeats)
+        row("modal", a.batch, first, steady, dtype=dtype, workers=a.workers, steps_per_sample=solver.st.S,
+            n_sub=solver.st.M, block=solver.st.K)
+    if "previous" not in skip:
+        nb = min(a.prev_batch, a.batch)
+        e_prev = jax.tree_util.tree_map(lambda v: v[:nb], exc)
+        f = lambda sp_, ld_, e_: sim.run_batch(jnp.asarray(sp_), jnp.asarray(ld_), e_)
+        first, steady = timed(lambda: split_run(f, nb, a.workers, sp[:nb], ld[:nb], e_prev), 1)
+        row("previous", nb, first, steady, dtype="float64", workers=a.workers, steps_per_sample=sim.steps)
+    if "rk4" not in skip:
+        for name, preset, grade, h_max in (("rk4", a.preset, a.grade, None),
+                                          ("rk4_spur_6.25us", "bgu_spur_17_38", 0, 6.25e-6)):
+            rsim = sim if preset == a.preset else Simulator(get_train(preset), fs_hz=a.fs, duration_s=a.duration)
+            w_max = float(np.max(np.asarray(rsim.system.modal_omega)))
+            h_lim = 2.5 / w_max if h_max is None else h_max
+            nb = min(a.rk4_batch, a.batch)
+            if grade:
+                e_r = tuple(jax.vmap(lambda e: PeriodicForce.from_excitation(e, 256))(
+                    jax.tree_util.tree_map(lambda v: v[:nb], x)) for x in exc)
+            else:
+                e_r = (None,) * len(rsim.system.meshes)
+            run, steps, h, _ = rk4_runner(rsim, e_r, h_lim)
+            f = lambda sp_, ld_, e_: run(jnp.asarray(sp_), jnp.asarray(ld_), e_)
+            first, steady = timed(lambda: split_run(f, nb, a.workers, sp[:nb], ld[:nb], e_r), 1)
+            row(name, nb, first, steady, dtype="float64", workers=a.workers, steps_per_sample=steps,
+                step_us=round(h * 1e6, 3), rk4_preset=preset)
+    best = {r["solver"] + ("" if r["dtype"] == "float64" else "_f32"): r["kept_draw_s_per_s"] for r in rows}
+    ratios = {f"modal_over_{k}": round(best["modal"] / v, 2) for k, v in best.items() if k != "modal"}
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    doc = {"benchmark": "bench_batch", "machine": machine(), "loadavg": load, "draw_s": round(draw_s, 2),
+           "speed_rps": SPEED, "load_nm": LOAD, "rows": rows, "ratios": ratios}
+    print(json.dumps(doc, indent=2))
+    if not a.json:
+        keys = ["solver", "dtype", "batch", "workers", "steps_per_sample", "compile_s", "steady_s",
+                "kept_draw_s_per_s"]
+        print()
+        print("  ".join(f"{k:>17s}" for k in keys))
+        for r in rows:
+            print("  ".join(f"{str(r.get(k, '')):>17s}" for k in keys))
+        print("ratios:", ratios, " load average:", load)
+
+
+if __name__ == "__main__":
+    main()
