@@ -39,11 +39,13 @@ $(STAMP): pyproject.toml $(wildcard constraints/py*.txt)
 demo: $(STAMP)
 	$(BIN)/python -m gearjax demo --out out
 
-# The suite runs as three pytest processes (each holds only its own compiled programs: one
-# process over the whole suite was seen to segfault inside XLA's compiler after 22 min).
-TEST_GROUPS ?= 'tests/test_[a-d]*.py' 'tests/test_[e-m]*.py' 'tests/test_[n-z]*.py'
+# The suite runs in one pytest process per core (pytest-xdist; whole test files per worker, so a
+# file's module fixtures are built once). Each process holds only its own compiled programs and
+# conftest drops them after each module (one process over the whole suite was once seen to
+# segfault inside XLA's compiler after 22 min). PYTEST_WORKERS=1 runs it in one process.
+PYTEST_WORKERS ?= auto
 test: $(STAMP)
-	@rc=0; for g in $(TEST_GROUPS); do echo "== pytest $$g"; $(BIN)/python -m pytest $$g || rc=1; done; exit $$rc
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile
 
 # For each of $(PYTHONS) found: a fresh $(VENV_PREFIX)X.Y, its constraints, pytest; then each summary line.
 test-all-pythons:
