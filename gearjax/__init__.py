@@ -35,6 +35,8 @@ _API = {
     "MeasurementChain": "chain", "Resonance": "chain",
     "Eccentricity": "mesh.modulation", "PitchErrorSpec": "mesh.modulation", "modulated_excitations": "mesh.modulation",
     "condition_indicators": "diagnostics",
+    **{n: "dynamics.speed" for n in ("SpeedProfile", "ConstantSpeed", "RampSpeed", "TableSpeed", "FluctuatingSpeed",
+                                     "LoadProfile", "ConstantLoad", "PeriodicLoad", "RandomLoad")},
 }
 
 
@@ -57,4 +59,5 @@ __all__ = ["GearPairConfig", "GearPair", "GMSOptions", "SmoothGMS", "PaperGMS", 
            "draw_profile_errors", "RigConfig", "Stage", "TrainConfig", "Simulator", "SimResult", "draw_keys",
            "ModalSolver", "ModalETDRK4", "BatchedGMS", "fast_run_batch",
            "MeasurementChain", "Resonance", "Eccentricity", "PitchErrorSpec", "modulated_excitations",
-           "condition_indicators", "__version__"]
+           "condition_indicators", "SpeedProfile", "ConstantSpeed", "RampSpeed", "TableSpeed", "FluctuatingSpeed",
+           "LoadProfile", "ConstantLoad", "PeriodicLoad", "RandomLoad", "__version__"]

@@ -16,17 +16,49 @@ def default_channels(train: TrainConfig) -> tuple:
     return ("input", "output")
 
 
-def check_operating_point(train: TrainConfig, fs_hz: float, speed_rps, load_nm) -> tuple[float, float]:
+def check_operating_point(train: TrainConfig, fs_hz: float, speed_rps, load_nm):
     """Validate an operating point for a train sampled at fs_hz (no Simulator needed):
     speed in (0, 1000] rps, load in [0, 1e6] N m, and fs at least twice the third mesh
-    harmonic of the first stage. Returns (speed, load) as floats."""
-    speed = _checks.number("speed_rps", speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
-    load = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
-    f_mesh = speed * train.stages[0].geometry.teeth_pinion
+    harmonic of the first stage. speed_rps / load_nm: numbers, or a `SpeedProfile` /
+    `LoadProfile` (`gearjax.dynamics.speed`), whose whole range (max speed, min and max
+    torque) is checked. Returns (speed, load): floats, or the profiles themselves."""
+    speed, top = _speed(speed_rps)
+    load = _load(load_nm)
+    f_mesh = top * train.stages[0].geometry.teeth_pinion
     if fs_hz < 6 * f_mesh:
+        at = f"at {top:g} rps" if speed is not speed_rps else f"at the profile's maximum speed {top:g} rps"
         raise ValueError(f"fs_hz = {fs_hz:g} is outside its valid range [{6 * f_mesh:g}, inf) Hz "
-                         f"(twice the third mesh harmonic at {speed:g} rps)")
+                         f"(twice the third mesh harmonic {at})")
     return speed, load
+
+
+def _speed(v):
+    """(v validated, its maximum [rps]): a number or a SpeedProfile."""
+    if _is_profile(v, "SpeedProfile"):
+        lo, hi = v.bounds_rps()
+        _checks.number("speed_rps (profile minimum)", lo, 0.0, 1000.0, lo_open=True, unit="rps")
+        _checks.number("speed_rps (profile maximum)", hi, 0.0, 1000.0, lo_open=True, unit="rps")
+        return v, hi
+    s = _checks.number("speed_rps", v, 0.0, 1000.0, lo_open=True, unit="rps")
+    return s, s
+
+
+def _load(v):
+    if _is_profile(v, "LoadProfile"):
+        lo, hi = v.bounds_nm()
+        _checks.number("load_nm (profile minimum)", lo, 0.0, 1e6, unit="N m")
+        _checks.number("load_nm (profile maximum)", hi, 0.0, 1e6, unit="N m")
+        return v
+    return _checks.number("load_nm", v, 0.0, 1e6, unit="N m")
+
+
+def _is_profile(v, cls: str) -> bool:
+    """Whether v is a speed.<cls> (imported only when v is not a plain number)."""
+    if isinstance(v, (int, float)) or v is None:
+        return False
+    from . import speed
+
+    return isinstance(v, getattr(speed, cls))
 
 
 def solve_bytes(n_dof: int, n_out: int, n_channels: int) -> int:

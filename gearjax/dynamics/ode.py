@@ -12,6 +12,7 @@ import jax.numpy as jnp
 
 from .._interp import periodic_interp
 from .assembly import System
+from .speed import LoadProfile, SpeedProfile
 
 __all__ = ["PeriodicForce", "OdeModel", "static_equilibrium"]
 
@@ -44,7 +45,10 @@ class PeriodicForce(eqx.Module):
 class OdeModel(eqx.Module):
     """The time-varying part of the model: drive, load and mesh forces.
 
-    speed_hz: input speed [rps]; load_nm: brake torque [N m]; excitations: one per
+    speed_hz: input speed [rps], a scalar or a `SpeedProfile` (`speed.py`: n(t), the motor
+    angle its integral); load_nm: brake torque [N m], a scalar or a `LoadProfile` (T(t));
+    profile time t is the integration time (t = 0 at the start of the settling lead);
+    excitations: one per
     mesh, each an object with .force(tau) -> sum_n k_n e_n [N] (None = ideal profile),
     looked up by the mesh phase of the stiffness, or, when its `lookup` attribute is
     "nominal", by the nominal phase of the motor angle (the group's model's convention
@@ -57,28 +61,43 @@ class OdeModel(eqx.Module):
     """
 
     system: System
-    speed_hz: jnp.ndarray
-    load_nm: jnp.ndarray
+    speed_hz: Any            # scalar [rps] or SpeedProfile
+    load_nm: Any             # scalar [N m] or LoadProfile
     excitations: tuple
     contact_loss: bool = eqx.field(static=True, default=False)
     phase: str = eqx.field(static=True, default="state")
     forcing: Any = eqx.field(static=True, default=None)
 
     def motor_angle(self, t):
-        """theta_m(t) = 2 pi n_in t [rad] (constant speed)."""
+        """theta_m(t) = 2 pi int_0^t n_in ds [rad] (notes Sec. 1): 2 pi n_in t at constant
+        speed, the profile's closed-form or tabulated integral otherwise."""
+        if isinstance(self.speed_hz, SpeedProfile):
+            return 2.0 * jnp.pi * self.speed_hz.angle_rev(t)
         return 2.0 * jnp.pi * self.speed_hz * t
+
+    def nominal_speed(self, t):
+        """n_in(t) [rps]."""
+        if isinstance(self.speed_hz, SpeedProfile):
+            return self.speed_hz.speed_rps(t)
+        return self.speed_hz
+
+    def brake_torque(self, t):
+        """T(t) [N m]; a profile's order lines follow the motor's revolutions."""
+        if isinstance(self.load_nm, LoadProfile):
+            return self.load_nm.torque_nm(t, self.motor_angle(t) / (2.0 * jnp.pi))
+        return self.load_nm
 
     def external(self, t):
         """Motor torque k_in theta_m on the pinion, brake torque opposing its rotation, and,
         with damping_frame "elastic", C v_nominal: the damping then acts on v - v_nominal,
-        the velocity relative to the rigid rotation (v_nominal = 2 pi n_in r)."""
+        the velocity relative to the rigid rotation (v_nominal = 2 pi n_in(t) r)."""
         s = self.system
         f = jnp.zeros(s.n)
         f = f.at[s.motor_dof].add(s.motor_k * self.motor_angle(t))
         if s.damping_frame == "elastic":
-            f = f + s.C @ (2.0 * jnp.pi * self.speed_hz * s.speed_ratio)
+            f = f + s.C @ (2.0 * jnp.pi * self.nominal_speed(t) * s.speed_ratio)
         sign = jnp.sign(s.speed_ratio[s.brake_dof])
-        f = f.at[s.brake_dof].add(-sign * self.load_nm)
+        f = f.at[s.brake_dof].add(-sign * self.brake_torque(t))
         return f if self.forcing is None else f + self.forcing(t)
 
     def excitation(self, j, tau):
@@ -131,9 +150,10 @@ class OdeModel(eqx.Module):
 
 
 def static_equilibrium(model: OdeModel, t0=0.0):
-    """Loaded static deflection at t0, nominal speed: K(tau) x = F(t0) - C v0."""
+    """Loaded static deflection at t0, nominal speed: K(tau) x = F(t0) - C v0, with
+    v0 = 2 pi n_in(t0) r (a profile's speed and torque at t0)."""
     s = model.system
-    v0 = 2 * jnp.pi * model.speed_hz * s.speed_ratio
+    v0 = 2 * jnp.pi * model.nominal_speed(jnp.asarray(t0, jnp.float64)) * s.speed_ratio
     K = s.K0
     f = model.external(t0) - s.C @ v0
     for j, m in enumerate(s.meshes):

@@ -12,7 +12,17 @@ otherwise):
 - "x_<wheel>", "y_<wheel>", "z_<wheel>": per wheel; "speed_in", "speed_out" [rps];
 - "mesh_force_<j>" [N] and "dte_<j>" [m] (dynamic transmission error, the mesh
   compression delta) of mesh j (0-based);
-- "acc_<dof>": the acceleration of any DOF in SI units (m/s^2, rad/s^2).
+- "acc_<dof>": the acceleration of any DOF in SI units (m/s^2, rad/s^2);
+- "tach", "tach_out" [V]: a 0/5 V square tachometer of the input shaft (from the motor
+  DOF's, the pinion's, simulated angle) and of the output shaft (the brake DOF's), with
+  `tach_pulses_per_rev` rising edges per revolution (`tach_voltage`); for
+  `gearjax.signals.angular_resample(x, fs, tach=..., pulses_per_rev=...)`.
+
+Speed and load may vary in time: pass a `SpeedProfile` / `LoadProfile`
+(`gearjax.dynamics.speed`) in place of the scalars. A profile's time is the simulation
+time: t = 0 at the start of the settling lead, the kept record starts at `settle_s`
+(`SimResult.t` is on the same clock); so a run-up that starts with the record is
+`RampSpeed(10, 40, sim.settle_s, sim.settle_s + T)`, settled at 10 rps.
 """
 from __future__ import annotations
 
@@ -33,13 +43,16 @@ from ..random import check_seed, draw_keys, stage_keys
 from .assembly import System, assemble, natural_frequencies, with_damping
 from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
+from .speed import LoadProfile, SpeedProfile, stack_profiles
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
 from .train import TrainConfig, check_zeta
 
 __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
-           "solve_bytes", "G_ACC"]
+           "solve_bytes", "G_ACC", "TACH_VOLTS", "tach_voltage"]
 
 G_ACC = 9.81   # m/s^2 per g, as the group's model
+TACH_VOLTS = 5.0   # high level of the simulated tachometer [V] (TTL-like optical tach)
+TACH_CHANNELS = ("tach", "tach_out")
 
 # Largest request a Simulator accepts: int32 indexing of the time grid, and a signal
 # buffer that a machine holds (per draw: channels x samples float64).
@@ -96,7 +109,7 @@ def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple
         rows[f"acc_{d}"] = row([(d, 1.0)])                 # SI: m/s^2 or rad/s^2
     rows["input"] = rows[f"y_{first}"]
     rows["output"] = rows[f"y_{last}"]
-    special = ({"speed_in", "speed_out"} | {f"mesh_force_{j}" for j in range(len(train.stages))}
+    special = ({"speed_in", "speed_out", *TACH_CHANNELS} | {f"mesh_force_{j}" for j in range(len(train.stages))}
                | {f"dte_{j}" for j in range(len(train.stages))})
     if len(names) == 0:
         raise ValueError("channels is empty; give at least one channel (e.g. 'vertical')")
@@ -122,7 +135,8 @@ class Simulator(eqx.Module):
     (from the rigid rotation: smooth in all parameters, for calibration gradients);
     excitation_table: None (exact per-pair excitation at every stage) or points per mesh
     of a table over the hunting period (faster in large CPU batches; smears the force
-    jumps at engagement: ~1.7 % on the spur RMS with 128).
+    jumps at engagement: ~1.7 % on the spur RMS with 128); tach_pulses_per_rev: rising
+    edges per shaft revolution of the "tach" / "tach_out" channels.
 
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
@@ -143,11 +157,12 @@ class Simulator(eqx.Module):
     n_per_mesh: Optional[int] = eqx.field(static=True)
     squarings: tuple = eqx.field(static=True)
     fault_forces: tuple = ()                # per mesh: the faults' displacement force table, or None
+    tach_pulses_per_rev: int = eqx.field(static=True, default=1)
 
     def __init__(self, train: TrainConfig, fs_hz: float, duration_s: float, settle_s: Optional[float] = None,
                  max_step_us: float = 10.0, contact_loss: bool = False, channels: Optional[Sequence[str]] = None,
                  zeta=None, n_phase: int = 512, phase: str = "state", excitation_table: Optional[int] = None,
-                 faults=None):
+                 faults=None, tach_pulses_per_rev: int = 1):
         if not isinstance(train, TrainConfig):
             raise ValueError(f"train must be a TrainConfig (e.g. gearjax.get_train('khk')), "
                              f"got {type(train).__name__}")
@@ -158,6 +173,7 @@ class Simulator(eqx.Module):
         _checks.flag("contact_loss", contact_loss)
         _checks.choice("phase", phase, ("state", "nominal"))
         _checks.integer("n_phase", n_phase, 16, 1_000_000)
+        ppr = _checks.integer("tach_pulses_per_rev", tach_pulses_per_rev, 1, 10_000)
         if excitation_table is not None:
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
@@ -200,6 +216,7 @@ class Simulator(eqx.Module):
         self.linear_channels = lin
         self.n_per_mesh = excitation_table
         self.fault_forces = tuple(_fault_force(st, fs, n_phase) for st, fs in zip(train.stages, stage_faults))
+        self.tach_pulses_per_rev = ppr
 
     # ---------------------------------------------------------------- properties
     @property
@@ -236,9 +253,20 @@ class Simulator(eqx.Module):
         return eqx.tree_at(lambda s: (s.system, s.mats), self, (system, mats))
 
     # ---------------------------------------------------------------- checks
-    def check_operating_point(self, speed_rps, load_nm) -> tuple[float, float]:
-        """Validate (speed [rps], load [N m]) on the host; returns them as floats."""
-        return check_operating_point(self.train, self.fs_hz, speed_rps, load_nm)
+    def check_operating_point(self, speed_rps, load_nm):
+        """Validate (speed [rps], load [N m]) on the host, numbers or profiles (their whole
+        range; `limits.check_operating_point`), and that the tach channels' edges are at
+        least 4 samples apart; returns them (numbers as floats)."""
+        speed, load = check_operating_point(self.train, self.fs_hz, speed_rps, load_nm)
+        top = speed.bounds_rps()[1] if isinstance(speed, SpeedProfile) else speed
+        for nm in set(self.channel_names) & set(TACH_CHANNELS):
+            dof = self.system.motor_dof if nm == "tach" else self.system.brake_dof
+            rate = self.tach_pulses_per_rev * top * abs(float(self.system.speed_ratio[dof]))
+            if 4 * rate > self.fs_hz:
+                raise ValueError(f"tach_pulses_per_rev = {self.tach_pulses_per_rev} is outside its valid range "
+                                 f"[1, {max(1, int(self.fs_hz / (4 * rate / self.tach_pulses_per_rev)))}] for "
+                                 f"{nm!r} at fs_hz = {self.fs_hz:g} and {top:g} rps (4 samples per pulse)")
+        return speed, load
 
     # ---------------------------------------------------------------- excitations
     def draw_excitations(self, keys, spec):
@@ -265,15 +293,18 @@ class Simulator(eqx.Module):
     def __call__(self, speed_rps, load_nm, excitations=None):
         """Signals (n_channels, T) of one draw: pure and traceable (jit/vmap/grad).
 
-        speed_rps [rps] and load_nm [N m]: scalars (validated by `simulate`, not here);
+        speed_rps [rps] and load_nm [N m]: scalars or a `SpeedProfile` / `LoadProfile`
+        (validated by `simulate`, not here; profile time t = 0 at the start of the
+        settling lead; a crowned mesh's loaded GMS is solved at the profile's mean torque);
         excitations: one per stage (a `MeshExcitation` or `PeriodicForce`), or None for
         ideal gears."""
-        system = self.system.at_load(load_nm)
+        static_load = load_nm.mean_nm if isinstance(load_nm, LoadProfile) else load_nm
+        system = self.system.at_load(static_load)
         exc = excitations if excitations is not None else (None,) * len(system.meshes)
         if any(f is not None for f in self.fault_forces):
             exc = tuple(e if f is None else f.with_other(e) for f, e in zip(self.fault_forces, exc))
-        model = OdeModel(system=system, speed_hz=jnp.asarray(speed_rps, jnp.float64),
-                         load_nm=jnp.asarray(load_nm, jnp.float64), excitations=tuple(exc),
+        model = OdeModel(system=system, speed_hz=_operand(speed_rps, SpeedProfile),
+                         load_nm=_operand(load_nm, LoadProfile), excitations=tuple(exc),
                          contact_loss=self.contact_loss, phase=self.phase)
         x0, v0 = static_equilibrium(model)
         t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead / self.fs_hz, self.fs_hz, self.n_out,
@@ -289,6 +320,11 @@ class Simulator(eqx.Module):
                 out.append(ys[:, n + system.motor_dof] / (2 * jnp.pi))
             elif nm == "speed_out":
                 out.append(ys[:, n + system.brake_dof] / (2 * jnp.pi))
+            elif nm in TACH_CHANNELS:
+                dof = system.motor_dof if nm == "tach" else system.brake_dof
+                sign = jnp.sign(system.speed_ratio[dof])
+                out.append(tach_voltage(sign * ys[:, dof] / (2 * jnp.pi), sign * ys[:, n + dof] / (2 * jnp.pi),
+                                        self.tach_pulses_per_rev, self.fs_hz))
             else:
                 kind, j = nm.rsplit("_", 1)
                 st = jax.vmap(lambda tt, yy: model.mesh_forces(yy[:n], tt)[1][int(j)])(t, ys)
@@ -301,15 +337,23 @@ class Simulator(eqx.Module):
         return _run_jit(self, speed_rps, load_nm, excitations)
 
     def run_batch(self, speed_rps, load_nm, excitations):
-        """Jitted vmap of `__call__` over draws: speed/load (B,), excitations with leading axis B."""
-        return _run_batch_jit(self, jnp.asarray(speed_rps, jnp.float64), jnp.asarray(load_nm, jnp.float64),
-                              excitations)
+        """Jitted vmap of `__call__` over draws: speed/load (B,) numbers, one profile shared
+        by every draw, or a list of B profiles (`speed.stack_profiles`); excitations with
+        leading axis B (or None)."""
+        speed, sa = _batch_operand(speed_rps, SpeedProfile)
+        load, la = _batch_operand(load_nm, LoadProfile)
+        if sa is None and la is None and excitations is None:
+            raise ValueError("run_batch needs a batch axis: per-draw speeds, loads or excitations")
+        return _run_batch_jit(self, speed, load, excitations, (sa, la))
 
-    def simulate(self, speed_rps: float, load_nm: float, spec=None, seed: int = 0, draws: int = 1,
+    def simulate(self, speed_rps, load_nm, spec=None, seed: int = 0, draws: int = 1,
                  chunk: Optional[int] = None, excitations=None) -> SimResult:
         """Validated host-side run: `draws` draws of profile errors from `seed` (draw i uses
         `gearjax.random.draw_keys(seed, [i])`), or the given batched `excitations`;
-        signals as numpy arrays. spec: `ProfileErrorSpec` (default: ideal gears)."""
+        signals as numpy arrays. spec: `ProfileErrorSpec` (default: ideal gears).
+        speed_rps / load_nm: numbers or profiles (shared by the draws); with a profile,
+        `SimResult.speed_rps` is the mean speed over the kept record and `load_nm` the
+        mean torque, the profiles' descriptions are in `meta`."""
         from ..mesh.deviations import ProfileErrorSpec
 
         speed, load = self.check_operating_point(speed_rps, load_nm)
@@ -332,13 +376,24 @@ class Simulator(eqx.Module):
                 y = np.asarray(self.run(speed, load))[None].repeat(b - a, 0)
             else:
                 e = jax.tree_util.tree_map(lambda v: v[a:b], excitations)
-                y = np.asarray(self.run_batch(jnp.full(b - a, speed), jnp.full(b - a, load), e))
+                y = np.asarray(self.run_batch(_per_draw(speed, b - a), _per_draw(load, b - a), e))
             outs.append(y)
         y = np.concatenate(outs, 0)
         ch = {nm: y[:, i, :] for i, nm in enumerate(self.channel_names)}
-        return SimResult(t=self.times(), channels=ch, fs_hz=self.fs_hz, speed_rps=speed, load_nm=load,
-                         meta={"settle_s": self.settle_s, "steps_per_sample": self.steps, "draws": draws,
-                               "seed": seed})
+        meta = {"settle_s": self.settle_s, "steps_per_sample": self.steps, "draws": draws, "seed": seed}
+        speed_f, load_f = speed, load
+        if isinstance(speed, SpeedProfile):
+            t = self.times()
+            rev = np.asarray(speed.angle_rev(jnp.asarray([t[0], t[-1]])))
+            speed_f = float((rev[1] - rev[0]) / (t[-1] - t[0]))
+            meta["speed_profile"] = speed.describe()
+        if isinstance(load, LoadProfile):
+            load_f = float(load.mean_nm)
+            meta["load_profile"] = load.describe()
+        if set(self.channel_names) & set(TACH_CHANNELS):
+            meta["tach_pulses_per_rev"] = self.tach_pulses_per_rev
+        return SimResult(t=self.times(), channels=ch, fs_hz=self.fs_hz, speed_rps=speed_f, load_nm=load_f,
+                         meta=meta)
 
     def check_memory(self, draws: int, batch: Optional[int] = None) -> None:
         """Refuse a request whose signals cannot fit in memory (before any computation)."""
@@ -370,8 +425,44 @@ def _run_jit(sim: Simulator, speed, load, excitations):
 
 
 @eqx.filter_jit
-def _run_batch_jit(sim: Simulator, speed, load, excitations):
-    return jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)
+def _run_batch_jit(sim: Simulator, speed, load, excitations, axes=(0, 0)):
+    return jax.vmap(lambda s, l, e: sim(s, l, e), in_axes=(axes[0], axes[1], 0))(speed, load, excitations)
+
+
+def tach_voltage(rev, rate_rps, pulses_per_rev: int, fs_hz: float):
+    """A 0/5 V square tachometer (duty 50 %) of a shaft at rev(t) [rev] turning at
+    rate_rps(t) [rps], sampled at fs_hz: rising edges where pulses_per_rev * rev crosses
+    an integer, falling edges half a pulse later. Each transition is a linear ramp two
+    samples wide centred on the crossing (a sensor's finite rise time), so the linear
+    interpolation of `gearjax.signals.tach_edges` recovers the crossing instant to within
+    the angle's curvature over a sample (a hard step would quantise it to +-0.5 sample)."""
+    p = pulses_per_rev * rev
+    u = p - jnp.floor(p)                                   # pulse phase in [0, 1)
+    d_rise = jnp.where(u < 0.5, u, u - 1.0)                # pulse cycles from the nearest rising edge
+    w = 2.0 * pulses_per_rev * jnp.maximum(jnp.abs(rate_rps), 1e-12) / fs_hz   # cycles in two samples
+    rise = jnp.clip(d_rise / w + 0.5, 0.0, 1.0)
+    fall = jnp.clip(0.5 - (u - 0.5) / w, 0.0, 1.0)
+    return TACH_VOLTS * jnp.where(jnp.abs(d_rise) <= 0.25, rise, fall)
+
+
+def _operand(v, cls):
+    """A profile as is, a number as a float64 array (the scalar path as before)."""
+    return v if isinstance(v, cls) else jnp.asarray(v, jnp.float64)
+
+
+def _batch_operand(v, cls):
+    """(operand, vmap axis): a shared profile (None), a list of profiles stacked (0),
+    numbers as a float64 array (0)."""
+    if isinstance(v, cls):
+        return v, None
+    if isinstance(v, (list, tuple)) and v and all(isinstance(p, cls) for p in v):
+        return stack_profiles(v), 0
+    return jnp.asarray(v, jnp.float64), 0
+
+
+def _per_draw(v, b: int):
+    """A profile (shared by the draws) or a number repeated b times."""
+    return v if isinstance(v, (SpeedProfile, LoadProfile)) else jnp.full(b, v)
 
 
 @eqx.filter_jit
