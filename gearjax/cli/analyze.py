@@ -162,7 +162,7 @@ def _npz(file: Path, plot: Optional[Path], indicators: bool = True) -> dict:
         raise ValueError("no (draws, samples) channels (not a gearjax signal file)")
     preset, over = meta.get("preset", "khk"), meta.get("geometry_overrides") or {}
     teeth = _teeth(preset, over) if indicators else None
-    accel = {k: v for k, v in chans.items() if not k.startswith(("speed_", "mesh_force_", "dte_"))}
+    accel = {k: v for k, v in chans.items() if not k.startswith(("speed_", "mesh_force_", "dte_", "tach"))}
     return {"file": str(file), "kind": "simulated", "speed_rps": meta["speed_rps"],
             "channels": _simulated(chans, meta["fs_hz"], meta["speed_rps"], _mesh_orders(preset, over),
                                    plot, f"{file.name}: simulated", teeth,

@@ -1,5 +1,7 @@
 """`gearjax simulate`: vibration signals of any preset (with geometry overrides) for N
-draws of profile errors, or of a calibrated model (`--params FIT.json`)."""
+draws of profile errors, or of a calibrated model (`--params FIT.json`); speed and load
+may vary in time (`--speed-profile`, `--speed-fluct-pct`, `--load-fluct-pct`;
+`gearjax.dynamics.speed`), and `--channels ... tach` adds the simulated tachometer."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,7 +21,33 @@ _DEFAULTS = dict(grade=0, source="bgu", duration_s=0.2, fs=50_000.0, load_nm=10.
 @app.command()
 @with_geometry_options
 def simulate(preset: str = PresetOpt, stage: int = StageOpt,
-             speed_rps: float = typer.Option(40.0, "--speed-rps", help="Input speed [rps]."),
+             speed_rps: Optional[float] = typer.Option(None, "--speed-rps", help="Input speed [rps] (default 40)."),
+             speed_profile: Optional[str] = typer.Option(
+                 None, "--speed-profile", help="Input speed profile instead of --speed-rps: constant:RPS, "
+                                               "ramp:START_RPS:END_RPS[:RAMP_S[:DELAY_S]] (linear, from the end of "
+                                               "the settle + DELAY_S (default 0), over RAMP_S (default: the kept "
+                                               "duration); the settle runs at START_RPS), or table:FILE.csv "
+                                               "(columns t_s,rps; t = 0 at the start of the settle)."),
+             speed_fluct_pct: Optional[float] = typer.Option(
+                 None, "--speed-fluct-pct", help="Random speed fluctuation, RMS [% of the mean speed] "
+                                                 "(band-limited noise, seeded by --seed)."),
+             speed_fluct_bw_hz: float = typer.Option(10.0, "--speed-fluct-bw-hz",
+                                                     help="Bandwidth of the speed fluctuation [Hz]."),
+             load_fluct_pct: Optional[float] = typer.Option(
+                 None, "--load-fluct-pct", help="Brake-torque fluctuation [% of --load-nm]: the amplitude of a "
+                                                "sine with --load-fluct-order or --load-fluct-hz, else the RMS of "
+                                                "band-limited noise (--load-fluct-bw-hz)."),
+             load_fluct_order: Optional[float] = typer.Option(
+                 None, "--load-fluct-order", help="Order of the load fluctuation [per input revolution]."),
+             load_fluct_hz: Optional[float] = typer.Option(None, "--load-fluct-hz",
+                                                           help="Frequency of the load fluctuation [Hz]."),
+             load_fluct_bw_hz: float = typer.Option(10.0, "--load-fluct-bw-hz",
+                                                    help="Bandwidth of the random load fluctuation [Hz]."),
+             channels: Optional[str] = typer.Option(
+                 None, "--channels", help="Output channels, comma-separated (default: the preset's), e.g. "
+                                          "vertical,speed_in,tach (gearjax.dynamics.simulate: tach, tach_out "
+                                          "are 0/5 V pulse trains)."),
+             tach_ppr: int = typer.Option(1, "--tach-ppr", help="Tach pulses per revolution."),
              load_nm: Optional[float] = typer.Option(None, "--load-nm", help="Brake torque [N m] (default 10)."),
              load_label: Optional[str] = typer.Option(None, "--load-label",
                                                       help="With --params: a load label of the fit (e.g. High)."),
@@ -93,7 +121,13 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
             raise ValueError("--fault cannot be combined with --params")
         if ecc is not None or pitch is not None or chain is not None:
             raise ValueError("--eccentricity-*, --pitch-* and the chain options cannot be combined with --params")
-        return _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json)
+        varying = {"--speed-profile": speed_profile, "--speed-fluct-pct": speed_fluct_pct,
+                   "--load-fluct-pct": load_fluct_pct, "--channels": channels}
+        given = [k for k, v in varying.items() if v is not None]
+        if given:
+            raise ValueError(f"{given[0]} cannot be combined with --params")
+        return _simulate_fit(params, preset, 40.0 if speed_rps is None else speed_rps, load_nm, load_label, draws,
+                             seed, out, plot, as_json)
     if load_label is not None:
         raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
     from .. import _checks
@@ -113,8 +147,12 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     _checks.integer("draws", draws, 1, None)
     check_seed(seed)
     base = get_train(preset, stage=stage, **geometry.fields())
-    check_request_memory(base.n_dof, int(round(dur * fs_)), len(default_channels(base)), draws)
-    check_operating_point(base, fs_, speed_rps, load)
+    names = default_channels(base) if channels is None else tuple(c.strip() for c in channels.split(","))
+    check_request_memory(base.n_dof, int(round(dur * fs_)), len(names), draws)
+    _checks.integer("--tach-ppr", tach_ppr, 1, 10_000)
+    profiles = _ProfileOptions(speed_rps, speed_profile, speed_fluct_pct, speed_fluct_bw_hz, load, load_fluct_pct,
+                               load_fluct_order, load_fluct_hz, load_fluct_bw_hz, seed, dur)
+    check_operating_point(base, fs_, *profiles.build(0.0))
     if pitch is not None:
         try:
             pitch.tolerances_um(base.stages[stage].geometry)       # ISO 1328-1 scope, before building
@@ -144,8 +182,9 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
         excitations = train_excitations(train, dev, train.stages[stage].deviations, stage=stage)
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
-                    settle_s=settle_s, contact_loss=contact_loss,
+                    settle_s=settle_s, contact_loss=contact_loss, channels=names, tach_pulses_per_rev=tach_ppr,
                     faults=tuple(tuple(faults) if j == stage else () for j in range(len(train.stages))))
+    speed, load_arg = profiles.build(sim.settle_s)
     if ecc is not None or pitch is not None:
         from ..mesh.modulation import modulated_excitations
 
@@ -153,7 +192,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                                     base=excitations, eccentricity=ecc, pitch=pitch, seed=seed, load_nm=load,
                                     stage=stage)
         excitations = mod if mod is not None else excitations
-    res = sim.simulate(speed_rps, load, spec=spec, seed=seed, draws=draws, excitations=excitations)
+    res = sim.simulate(speed, load_arg, spec=spec, seed=seed, draws=draws, excitations=excitations)
     if chain is not None:
         res = chain.apply_to_result(res, seed=seed)
     res = type(res)(t=res.t, channels=res.channels, fs_hz=res.fs_hz, speed_rps=res.speed_rps, load_nm=res.load_nm,
@@ -238,7 +277,105 @@ def _report(res, preset, what, out, plot, as_json, extra=None):
         echo_json(summary)
     else:
         typer.echo(f"{preset} {res.speed_rps:g} rps {res.load_nm:g} N m {what} ({res.meta['draws']} draw(s)): "
-                   + ", ".join(f"{k} {v:.4g} g" for k, v in rms.items()))
+                   + ", ".join(f"{k} {v:.4g} {_unit(k)}" for k, v in rms.items()))
+
+
+def _unit(channel: str) -> str:
+    """The unit of a channel's RMS as printed (gearjax.dynamics.simulate's table)."""
+    for prefix, unit in (("tach", "V"), ("speed_", "rps"), ("mesh_force_", "N"), ("dte_", "m"), ("acc_", "SI")):
+        if channel.startswith(prefix):
+            return unit
+    return "g"
+
+
+class _ProfileOptions:
+    """The speed and load options, parsed and checked (ValueError naming the option);
+    `build(settle_s)` gives (speed, load): numbers, or profiles on the simulation clock
+    (a ramp starts at the end of the settle, which `build` is given)."""
+
+    def __init__(self, speed_rps, spec, fluct_pct, fluct_bw, load, load_pct, load_order, load_hz, load_bw, seed,
+                 duration_s):
+        from .. import _checks
+
+        if spec is not None and speed_rps is not None:
+            raise ValueError("--speed-rps and --speed-profile are exclusive: give one")
+        self.speed = 40.0 if speed_rps is None else speed_rps
+        self.spec, self.fluct, self.fluct_bw, self.seed, self.duration = spec, fluct_pct, fluct_bw, seed, duration_s
+        self.load, self.load_pct, self.load_order, self.load_hz, self.load_bw = load, load_pct, load_order, load_hz, load_bw
+        if (load_order is not None or load_hz is not None) and load_pct is None:
+            raise ValueError("--load-fluct-order / --load-fluct-hz need --load-fluct-pct")
+        if load_order is not None and load_hz is not None:
+            raise ValueError("--load-fluct-order and --load-fluct-hz are exclusive: give one")
+        if load_pct is not None and (load_order is not None or load_hz is not None):
+            _checks.number("--load-fluct-pct", load_pct, 0.0, 100.0, unit="%", note="the torque stays >= 0")
+        self.table = self._table() if spec is not None and spec.startswith("table:") else None
+
+    def _table(self):
+        import numpy as np
+
+        path = self.spec[len("table:"):]
+        try:
+            data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2, skiprows=1)
+        except (OSError, ValueError) as e:
+            raise ValueError(f"--speed-profile {self.spec}: {str(e).splitlines()[0]}") from None
+        if data.shape[1] < 2:
+            raise ValueError(f"--speed-profile {self.spec}: needs two columns t_s,rps")
+        return data[:, 0], data[:, 1]
+
+    def _base(self, settle_s: float):
+        from ..dynamics import speed as P
+
+        if self.spec is None:
+            return self.speed
+        kind, _, rest = self.spec.partition(":")
+        try:
+            if kind == "table":
+                return P.TableSpeed(*self.table)
+            vals = [float(v) for v in rest.split(":")] if rest else []
+            if kind == "constant" and len(vals) == 1:
+                return P.ConstantSpeed(vals[0])
+            if kind == "ramp" and 2 <= len(vals) <= 4:
+                ramp = vals[2] if len(vals) > 2 else self.duration
+                t0 = settle_s + (vals[3] if len(vals) > 3 else 0.0)
+                if not ramp > 0:
+                    raise ValueError(f"RAMP_S = {ramp:g} is outside its valid range (0, inf) s")
+                return P.RampSpeed(vals[0], vals[1], t0, t0 + ramp)
+        except ValueError as e:
+            raise ValueError(f"--speed-profile {self.spec}: {e}") from None
+        raise ValueError(f"--speed-profile {self.spec!r} must be constant:RPS, ramp:START_RPS:END_RPS[:RAMP_S"
+                         f"[:DELAY_S]] or table:FILE.csv")
+
+    def build(self, settle_s: float):
+        from ..dynamics import speed as P
+
+        speed = self._base(settle_s)
+        if self.fluct is not None:
+            try:
+                speed = P.FluctuatingSpeed(speed, self.fluct, self.fluct_bw, seed=self.seed)
+            except ValueError as e:
+                raise ValueError(_flags(str(e), {"rms_pct": "--speed-fluct-pct", "bandwidth_hz": "--speed-fluct-bw-hz",
+                                                 "base": "--speed-rps"})) from None
+        load = self.load
+        if self.load_pct is not None:
+            try:
+                if self.load_order is None and self.load_hz is None:
+                    load = P.RandomLoad(self.load, self.load_pct, self.load_bw, seed=self.seed)
+                else:
+                    load = P.PeriodicLoad(self.load, self.load * self.load_pct / 100.0, freq_hz=self.load_hz,
+                                          order=self.load_order)
+            except ValueError as e:
+                raise ValueError(_flags(str(e), {"rms_pct": "--load-fluct-pct", "bandwidth_hz": "--load-fluct-bw-hz",
+                                                 "mean_nm": "--load-nm", "freq_hz": "--load-fluct-hz",
+                                                 "order": "--load-fluct-order"})) from None
+        return speed, load
+
+
+def _flags(msg: str, names: dict) -> str:
+    """A constructor's message with its leading field name replaced by the option's."""
+    for name, flag in names.items():
+        if msg.startswith(name + " "):
+            return flag + msg[len(name):]
+    return msg
 
 
 def _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, out, plot, as_json):
