@@ -33,7 +33,7 @@ from . import _checks
 from ._interp import rfft_power_weights
 
 __all__ = [
-    "rms", "rms_jnp", "welch_psd", "tach_edges", "AngularSignal",
+    "rms", "rms_jnp", "welch_psd", "decimate", "tach_edges", "AngularSignal",
     "angular_resample", "order_spectrum", "order_amplitudes_jnp",
     "mesh_harmonic_amplitudes", "tsa", "regular_signal", "difference_signal",
     "kurtosis", "crest_factor", "fm0", "fm4",
@@ -156,6 +156,35 @@ def welch_psd(x, fs, nperseg: int = 8192, *, window: str = "hann",
     f, p = signal.welch(a, fs=fs, window=window, nperseg=nperseg,
                         noverlap=noverlap, detrend=detrend, scaling="density")
     return f, p
+
+
+def decimate(x, q: int, *, axis: int = -1) -> np.ndarray:
+    """Anti-aliased downsampling by the integer factor ``q`` along ``axis``.
+
+    A simulated acceleration is the instantaneous value at each sample, not the output
+    of an anti-aliasing filter as in a data-acquisition system: its content above the
+    Nyquist frequency (mesh harmonics driven through the high modes) folds into the
+    band (PHM09 train at 30 rps and fs 20 kHz: the mesh harmonics 480 k Hz fold onto
+    the 160 Hz grid, gcd(480, 20000): a line there 200x the anti-aliased one;
+    docs/calibration.md, "PHM09 spectrum: orders"). Simulate at q x fs and decimate:
+    ``scipy.signal.resample_poly(x, 1, q)`` (polyphase FIR, Kaiser window beta 5,
+    20 q + 1 taps, cut-off at the new Nyquist frequency, delay compensated; the ends
+    are padded by linear extrapolation; the first and last ~40 output samples, four
+    filter half-lengths, carry the filter's edge effect: discard them). Content within ~10 % below the new Nyquist frequency is
+    partly attenuated; use the band well below it. Oppenheim & Schafer, Discrete-Time
+    Signal Processing (3rd ed., 2010), s. 4.6.
+    """
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 0 or a.size == 0:
+        raise ValueError("x must be a non-empty array")
+    q = _positive_int(q, "q")
+    if q == 1:
+        return a.copy()
+    if a.shape[axis] < 2 * q:
+        raise ValueError(f"x has {a.shape[axis]} samples along axis {axis}, fewer than 2 q = {2 * q}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("x must be finite")
+    return signal.resample_poly(a, 1, q, axis=axis, padtype="line")
 
 
 # --------------------------------------------------------------------------- angular resampling
