@@ -72,7 +72,7 @@ class OdeModel(eqx.Module):
         """theta_m(t) = 2 pi int_0^t n_in ds [rad] (notes Sec. 1): 2 pi n_in t at constant
         speed, the profile's closed-form or tabulated integral otherwise."""
         if isinstance(self.speed_hz, SpeedProfile):
-            return 2.0 * jnp.pi * self.speed_hz.angle_rev(t)
+            return self.speed_hz.motor_angle_rad(t)
         return 2.0 * jnp.pi * self.speed_hz * t
 
     def nominal_speed(self, t):

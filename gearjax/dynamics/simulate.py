@@ -337,9 +337,9 @@ class Simulator(eqx.Module):
         return _run_jit(self, speed_rps, load_nm, excitations)
 
     def run_batch(self, speed_rps, load_nm, excitations):
-        """Jitted vmap of `__call__` over draws: speed/load (B,) numbers, one profile shared
-        by every draw, or a list of B profiles (`speed.stack_profiles`); excitations with
-        leading axis B (or None)."""
+        """Jitted vmap of `__call__` over draws: speed/load (B,) numbers, one number or
+        profile shared by every draw, or a list of B profiles (`speed.stack_profiles`);
+        excitations with leading axis B (or None)."""
         speed, sa = _batch_operand(speed_rps, SpeedProfile)
         load, la = _batch_operand(load_nm, LoadProfile)
         if sa is None and la is None and excitations is None:
@@ -451,13 +451,14 @@ def _operand(v, cls):
 
 
 def _batch_operand(v, cls):
-    """(operand, vmap axis): a shared profile (None), a list of profiles stacked (0),
-    numbers as a float64 array (0)."""
+    """(operand, vmap axis): a shared profile or number (None), a list of profiles
+    stacked (0), per-draw numbers (B,) as a float64 array (0)."""
     if isinstance(v, cls):
         return v, None
     if isinstance(v, (list, tuple)) and v and all(isinstance(p, cls) for p in v):
         return stack_profiles(v), 0
-    return jnp.asarray(v, jnp.float64), 0
+    a = jnp.asarray(v, jnp.float64)
+    return a, (None if a.ndim == 0 else 0)
 
 
 def _per_draw(v, b: int):

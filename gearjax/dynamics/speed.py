@@ -134,6 +134,10 @@ class SpeedProfile(eqx.Module):
         """int_0^t n(s) ds [rev] (traceable): the motor angle is 2 pi times this."""
         raise NotImplementedError
 
+    def motor_angle_rad(self, t):
+        """theta_m(t) = 2 pi int_0^t n ds [rad] (traceable)."""
+        return 2.0 * jnp.pi * self.angle_rev(t)
+
     def bounds_rps(self) -> tuple[float, float]:
         """(min, max) of n over all t [rps] (host)."""
         raise NotImplementedError
@@ -165,6 +169,10 @@ class ConstantSpeed(SpeedProfile):
 
     def angle_rev(self, t):
         return self.rps * t
+
+    def motor_angle_rad(self, t):
+        """2 pi n t, in the scalar path's order of operations (the same round-off)."""
+        return 2.0 * jnp.pi * self.rps * t
 
     def bounds_rps(self):
         v = float(_host(self.rps))
