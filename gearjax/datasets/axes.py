@@ -7,11 +7,15 @@ distribution (TOML inline table):
     loads_nm   = {dist = "normal", mean = 10.0, sd = 2.0, low = 0.0, high = 20.0}
     speeds_rps = {dist = "log-uniform", low = 5.0, high = 50.0}
     loads_nm   = {dist = "choice", values = [5.0, 10.0, 20.0], weights = [1, 2, 1]}
+    grades     = {dist = "integer", low = 3, high = 8}
+
 
 Distributions: uniform on [low, high]; log-uniform (log x uniform on [log low, log high],
 0 < low); normal with mean and sd truncated to [low, high] (bounds required, so a value
 stays in the parameter's valid range); choice among values with optional weights
-(normalised). Unknown keys are errors naming the key.
+(normalised); integer: uniform on the integers low, low + 1, ..., high (integer-valued
+parameters only, e.g. grades; those take choice or integer). Unknown keys are errors
+naming the key.
 
 Reproducibility: the value of sample g (global sample index) is drawn from the key
 fold_in(fold_in(key(seed), g), stream(name)), stream(name) = CRC-32 of the axis name
@@ -34,10 +38,11 @@ from ..random import check_seed
 
 __all__ = ["RandomAxis", "DISTRIBUTIONS", "parse_axis", "axis_stream"]
 
-DISTRIBUTIONS = ("uniform", "log-uniform", "normal", "choice")
-_KEYS = {"uniform": ("dist", "low", "high"), "log-uniform": ("dist", "low", "high"),
+DISTRIBUTIONS = ("uniform", "log-uniform", "normal", "choice", "integer")
+INTEGER_DISTRIBUTIONS = ("choice", "integer")
+_KEYS = {"integer": ("dist", "low", "high"), "uniform": ("dist", "low", "high"), "log-uniform": ("dist", "low", "high"),
          "normal": ("dist", "mean", "sd", "low", "high"), "choice": ("dist", "values", "weights")}
-_REQUIRED = {"uniform": ("low", "high"), "log-uniform": ("low", "high"), "normal": ("mean", "sd", "low", "high"),
+_REQUIRED = {"integer": ("low", "high"), "uniform": ("low", "high"), "log-uniform": ("low", "high"), "normal": ("mean", "sd", "low", "high"),
              "choice": ("values",)}
 
 
@@ -94,6 +99,8 @@ class RandomAxis:
 
 
 def _one(axis: RandomAxis, key):
+    if axis.dist == "integer":
+        return jax.random.randint(key, (), int(axis.low), int(axis.high) + 1).astype(jnp.float64)
     if axis.dist == "uniform":
         return jax.random.uniform(key, (), jnp.float64, axis.low, axis.high)
     if axis.dist == "log-uniform":
@@ -115,14 +122,16 @@ def _sample(axis: RandomAxis, root, g):
 _sample_jit = jax.jit(_sample, static_argnums=0)
 
 
-def parse_axis(name: str, value, lo=None, hi=None, *, lo_open: bool = False, unit: str = "") -> RandomAxis:
+def parse_axis(name: str, value, lo=None, hi=None, *, lo_open: bool = False, unit: str = "",
+               integer: bool = False) -> RandomAxis:
     """A `RandomAxis` from a spec table (dict), its values checked against the parameter's
-    valid range [lo, hi] (ValueError naming `name.key`)."""
+    valid range [lo, hi] (ValueError naming `name.key`); integer: an integer-valued
+    parameter (dist choice of integers, or integer)."""
     if not isinstance(value, dict):
         raise ValueError(f"{name} must be a list of values or a distribution table, got {value!r}")
     if "dist" not in value:
         raise ValueError(f"{name}.dist: required key is missing (one of: {', '.join(DISTRIBUTIONS)})")
-    dist = _checks.choice(f"{name}.dist", value["dist"], DISTRIBUTIONS)
+    dist = _checks.choice(f"{name}.dist", value["dist"], INTEGER_DISTRIBUTIONS if integer else DISTRIBUTIONS)
     for k in value:
         if k not in _KEYS[dist]:
             raise ValueError(f"{name}.{k}: unknown key for dist = {dist!r}; valid: {', '.join(_KEYS[dist])}")
@@ -133,8 +142,13 @@ def parse_axis(name: str, value, lo=None, hi=None, *, lo_open: bool = False, uni
     def num(k, lo_=lo, lo_open_=lo_open):
         return _checks.number(f"{name}.{k}", value[k], lo_, hi, lo_open=lo_open_, unit=unit)
 
+    if dist == "integer":
+        low = _checks.integer(f"{name}.low", value["low"], lo, hi, unit=unit)
+        high = _checks.integer(f"{name}.high", value["high"], low, hi, unit=unit, note=f"at least {name}.low")
+        return RandomAxis(name=name, dist=dist, low=low, high=high)
     if dist == "choice":
-        vals = _checks.number_list(f"{name}.values", value["values"], lo, hi, lo_open=lo_open, unit=unit)
+        vals = _checks.number_list(f"{name}.values", value["values"], lo, hi, lo_open=lo_open, unit=unit,
+                                   integer_values=integer)
         w = ()
         if "weights" in value:
             w = _checks.number_list(f"{name}.weights", value["weights"], 0.0, None, unique=False)

@@ -95,7 +95,7 @@ def iter_batches(path, batch_size: int, shuffle: bool = False, seed: int = 0, in
                  drop_last: bool = False, verify: bool = True) -> Iterator[dict]:
     """Batches of a complete store as dicts of numpy arrays: "signals" (b, channel, time)
     float32 and the labels sample, preset (str), grade, speed_rps, load_nm, draw, seed,
-    valid. Invalid samples are skipped unless include_invalid. shuffle: permutation from
+    valid, and those of the spec's optional axes (fault_type, zeta, snr_db, ...). Invalid samples are skipped unless include_invalid. shuffle: permutation from
     numpy's default_rng(seed) (one order per seed). verify: compare each chunk with its
     checksums when first read (ValueError naming a chunk that fails). No torch
     dependency: wrap it in an IterableDataset (see docs/datasets.md)."""
@@ -105,8 +105,11 @@ def iter_batches(path, batch_size: int, shuffle: bool = False, seed: int = 0, in
         _checks.flag(name, v)
     path = Path(path)
     ds = open_dataset(path)
-    lab = {k: np.asarray(ds[k].values) for k in _LABELS}
-    lab["preset"] = np.asarray([str(x) for x in lab["preset"]])
+    extra = [k for k, c in ds.coords.items() if c.dims == ("sample",) and k not in _LABELS]
+    lab = {k: np.asarray(ds[k].values) for k in _LABELS + tuple(extra)}
+    for k in ("preset", "fault_type", "fault_wheel"):
+        if k in lab:
+            lab[k] = np.asarray([str(x) for x in lab[k]])
     idx = np.arange(len(lab["sample"])) if include_invalid else np.flatnonzero(lab["valid"])
     if shuffle:
         idx = np.random.default_rng(_checks.integer("seed", seed, 0, None)).permutation(idx)

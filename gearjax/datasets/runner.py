@@ -51,31 +51,34 @@ _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/
 _SIMS: dict = {}
 
 
-def _simulator(spec: DatasetSpec, preset: str):
-    """Simulator for (preset, fs, duration, settle, channels), cached per process."""
+def _simulator(spec: DatasetSpec, preset: str, fault=None):
+    """Simulator for (preset, fs, duration, settle, channels[, a fixed fault]), cached per
+    process (a fault only for the etdrk4 solver: the modal one takes per-draw GMS tables)."""
     from ..dynamics.simulate import Simulator
     from ..presets import get_train
 
-    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels)
+    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels) + ((fault,) if fault else ())
     if key not in _SIMS:
         _SIMS[key] = Simulator(get_train(preset), fs_hz=spec.fs_hz, duration_s=spec.duration_s,
-                               settle_s=spec.settle_s, channels=spec.channels)
+                               settle_s=spec.settle_s, channels=spec.channels,
+                               faults=None if fault is None else [fault])
     return _SIMS[key]
 
 
-def _solver(spec: DatasetSpec, preset: str):
+def _solver(spec: DatasetSpec, preset: str, obj: bool = False, fault=None):
     """run_batch(speeds, loads, excitations) of the spec's solver, cached per process: the
-    modal solver (its event bound set by the spec's fastest speed) or the Simulator's."""
-    sim = _simulator(spec, preset)
+    modal solver (its event bound set by the spec's fastest speed) or the Simulator's.
+    obj: the ModalSolver itself (None for etdrk4); fault: that of the Simulator."""
+    sim = _simulator(spec, preset, fault)
     if spec.solver == "etdrk4":
-        return sim.run_batch
+        return None if obj else sim.run_batch
     from ..dynamics.modal import ModalSolver
 
     key = ("modal", preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels, spec.precision,
-           max(spec.speeds_rps))
+           max(spec.speeds_rps)) + ((fault,) if fault else ())
     if key not in _SIMS:
         _SIMS[key] = ModalSolver(sim, dtype=spec.precision, max_speed_rps=max(100.0, max(spec.speeds_rps)))
-    return _SIMS[key].run_batch
+    return _SIMS[key] if obj else _SIMS[key].run_batch
 
 
 def _shard(tree, width):
@@ -107,10 +110,20 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
         raise ValueError("indices must be non-empty and in one (preset, grade) group")
     if np.any(np.diff(idx) != 1):
         raise ValueError("indices must be consecutive")
+    from . import lanes as LN
+
     lab = spec.labels(idx)
-    sim = _simulator(spec, lab["preset"][0])
-    run = _solver(spec, lab["preset"][0])
-    pspec = ProfileErrorSpec(grade=int(lab["grade"][0]), source=spec.source)
+    preset = lab["preset"][0]
+    entry = spec.faults[int(lab["fault"][0])] if spec.faults is not None else None
+    general = LN.uses_lanes(spec)
+    if general:
+        # a faulted group: the Simulator of the fault (its nominal sizes: mid-range), as
+        # `Simulator(faults=...)`; random sizes enter as per-draw GMS tables (`lanes`)
+        fault = entry.fault() if entry is not None and not entry.healthy else None
+        sim, solver = _simulator(spec, preset, fault), _solver(spec, preset, obj=True, fault=fault)
+    else:
+        sim, run = _simulator(spec, preset), _solver(spec, preset)
+        pspec = ProfileErrorSpec(grade=int(lab["grade"][0]), source=spec.source)
     W = spec.vmap_width
     out = np.empty((len(idx), len(spec.channels), spec.n_time))
     g0 = (idx[0] // spec.group_size) * spec.group_size
@@ -119,13 +132,18 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
     for a in range(g0 + (idx[0] - g0) // W * W, idx[-1] + 1, W):
         lanes = a + np.arange(W)
         pos = np.clip(lanes, idx[0], idx[-1]) - idx[0]
-        exc = sim.draw_excitations(draw_keys(spec.seed, idx[pos]), pspec)
-        sp, ld = jnp.asarray(lab["speed_rps"][pos]), jnp.asarray(lab["load_nm"][pos])
-        sp, ld, exc = _shard((sp, ld, exc), W)
-        y = np.asarray(run(sp, ld, exc))
+        keys = draw_keys(spec.seed, idx[pos])
+        if general:
+            y = LN.run_block(spec, sim, solver, entry, {k: v[pos] for k, v in lab.items()}, keys)
+        else:
+            exc = sim.draw_excitations(keys, pspec)
+            sp, ld = jnp.asarray(lab["speed_rps"][pos]), jnp.asarray(lab["load_nm"][pos])
+            sp, ld, exc = _shard((sp, ld, exc), W)
+            y = np.asarray(run(sp, ld, exc))
         keep = (lanes >= idx[0]) & (lanes <= idx[-1])
         out[lanes[keep] - idx[0]] = y[keep]
     out[np.isin(idx, spec.force_invalid_samples)] = np.nan
+    out = LN.apply_chain(spec, out, lab)
     with np.errstate(invalid="ignore"):
         peak = np.max(np.abs(np.nan_to_num(out, nan=np.inf)), axis=(1, 2))
     valid = np.all(np.isfinite(out), axis=(1, 2)) & (peak <= spec.max_abs)
@@ -401,6 +419,9 @@ def _prepare(spec: DatasetSpec, out: Path, chunk_size: Optional[int], resume: bo
     _probe_writable(out.parent if str(out.parent) else Path("."), "--out")
     chunk = auto_chunk_size(spec, workers) if chunk_size is None else _check_chunk_size(spec, chunk_size, workers)
     _check_feasible(spec, out)
+    from .lanes import check_fault_gms
+
+    check_fault_gms(spec)
     return chunk
 
 

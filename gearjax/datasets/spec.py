@@ -16,6 +16,18 @@ most 2^32 samples: beyond that two samples would share a key.
 the grid and sample g draws its value from (seed, g, the axis name) only, stored as the
 sample's label like a grid value (so chunking and batch width change nothing).
 
+Further axes (each a grid list or a distribution table, stored as per-sample labels; all
+optional, absent = the model's defaults, and an absent axis leaves the sample order and
+the stored bits of a spec unchanged): `grades` may be random (dist "choice" or "integer");
+`faults` (`gearjax.datasets.fault_axis`: "healthy", fault spec strings or tables with
+random sizes; a grid axis after `grades`); and, after `loads_nm`, `zeta` (rig modal
+damping ratio), the modulation `ecc_pinion_um`, `ecc_gear_um` [um], `ecc_phase_pinion_deg`,
+`ecc_phase_gear_deg` [deg] (`Eccentricity`), `pitch_grade` (ISO 1328-1:2013 class) or
+`f_pt_um` [um] (`PitchErrorSpec`), and the measurement chain `snr_db` [dB],
+`path_resonance_hz` [Hz], `path_zeta`, `path_gain` (`MeasurementChain`, one resonance,
+applied after the simulation). A sample's random value is drawn from (seed, g, the key)
+(fault sizes: "faults[i].<field>").
+
 Every value is checked with `gearjax._checks` when the spec is built, and unknown keys
 are errors naming the key (TOML: https://toml.io/en/v1.0.0). No Simulator is built:
 channels are checked against each train's channel table, operating points against
@@ -39,8 +51,20 @@ from .axes import RandomAxis, parse_axis
 
 __all__ = ["DatasetSpec", "load_spec", "MAX_SAMPLES", "TOP_KEYS", "ADVANCED_KEYS"]
 
+#: optional per-sample axes after loads_nm: key -> (valid range lo, hi, lo_open, unit)
+EXTRA_AXES = {"zeta": (0.0, 0.999, False, ""),
+              "ecc_pinion_um": (0.0, 1000.0, False, "um"), "ecc_gear_um": (0.0, 1000.0, False, "um"),
+              "ecc_phase_pinion_deg": (-360.0, 360.0, False, "deg"),
+              "ecc_phase_gear_deg": (-360.0, 360.0, False, "deg"),
+              "pitch_grade": (1, 11, False, ""), "f_pt_um": (0.0, 1000.0, False, "um"),
+              "snr_db": (-40.0, 200.0, False, "dB"), "path_resonance_hz": (0.0, 1e7, True, "Hz"),
+              "path_zeta": (0.0, 10.0, True, ""), "path_gain": (-1e6, 1e6, False, "")}
+MODULATION_KEYS = ("ecc_pinion_um", "ecc_gear_um", "ecc_phase_pinion_deg", "ecc_phase_gear_deg", "pitch_grade",
+                   "f_pt_um")
+CHAIN_KEYS = ("snr_db", "path_resonance_hz", "path_zeta", "path_gain")
 TOP_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "settle_s",
-            "fs_hz", "channels", "seed", "source", "solver", "precision")
+            "fs_hz", "channels", "seed", "source", "solver", "precision", "faults") + tuple(EXTRA_AXES)
+OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES)      # omitted from to_dict when absent (None)
 #: solvers of a dataset: "modal" (`gearjax.dynamics.modal.ModalSolver`, the fast batched
 #: path, default) or "etdrk4" (`Simulator.run_batch`, dense ETDRK4 at the Simulator's step)
 SOLVERS = ("modal", "etdrk4")
@@ -65,6 +89,20 @@ class DatasetSpec:
     rounding, see `gearjax.datasets.runner`); force_invalid_samples: global indices
     whose output is replaced by NaN (to test the invalid-draw path); max_abs: largest
     plausible |signal| (channel units); larger values flag the draw invalid.
+
+    Optional axes (a list: grid values; a table: a distribution, `gearjax.datasets.axes`;
+    None: absent): grades may be a table (dist "choice" or "integer"); faults: list of
+    "healthy", fault spec strings or tables (`gearjax.datasets.fault_axis`; modal solver,
+    or etdrk4 with fixed sizes); zeta: modal damping ratio of every mode [0, 1) (replaces
+    the rig's); ecc_pinion_um / ecc_gear_um: eccentricity [um] and ecc_phase_pinion_deg /
+    ecc_phase_gear_deg its phase [deg] (`gearjax.mesh.modulation.Eccentricity`, first
+    stage); pitch_grade: ISO 1328-1:2013 flank tolerance class 1..11, or f_pt_um: single
+    pitch tolerance [um] (F_p = 3 f_pt) of random pitch deviations (`PitchErrorSpec`);
+    snr_db: sensor noise [dB]; path_resonance_hz [Hz], path_zeta, path_gain: one
+    transmission-path resonance (`gearjax.chain.MeasurementChain`, applied to the
+    acceleration channels after the simulation, noise keys `noise_keys(seed, [g])` with
+    the channel index folded in). Each is stored as a per-sample label of the same name
+    (faults: fault, fault_type, fault_wheel, fault_tooth, fault_<size>).
     """
 
     presets: tuple
@@ -83,6 +121,18 @@ class DatasetSpec:
     vmap_width: int = 8
     force_invalid_samples: tuple = ()
     max_abs: float = 1e6
+    faults: Optional[tuple] = None
+    zeta: Optional[tuple] = None
+    ecc_pinion_um: Optional[tuple] = None
+    ecc_gear_um: Optional[tuple] = None
+    ecc_phase_pinion_deg: Optional[tuple] = None
+    ecc_phase_gear_deg: Optional[tuple] = None
+    pitch_grade: Optional[tuple] = None
+    f_pt_um: Optional[tuple] = None
+    snr_db: Optional[tuple] = None
+    path_resonance_hz: Optional[tuple] = None
+    path_zeta: Optional[tuple] = None
+    path_gain: Optional[tuple] = None
 
     def __post_init__(self):
         for name, value in _validated(self).items():
@@ -122,8 +172,9 @@ class DatasetSpec:
     def to_dict(self) -> dict:
         """Plain dict in the TOML layout (settle_s omitted when None)."""
         d = {k: _plain(getattr(self, k)) for k in TOP_KEYS}
-        if d["settle_s"] is None:
-            del d["settle_s"]
+        for k in ("settle_s",) + OPTIONAL_KEYS:
+            if d[k] is None:
+                del d[k]
         d["advanced"] = {k: _plain(getattr(self, k)) for k in ADVANCED_KEYS}
         return d
 
@@ -139,19 +190,32 @@ class DatasetSpec:
 
     # ------------------------------------------------------------ grid
     @property
+    def grid_names(self) -> tuple:
+        """The spec keys of the grid's axes, slowest first (then the draws): presets,
+        grades, faults (if given), speeds_rps, loads_nm, then the optional axes given."""
+        opt = tuple(k for k in EXTRA_AXES if getattr(self, k) is not None)
+        return ("presets", "grades") + (("faults",) if self.faults is not None else ()) + \
+            ("speeds_rps", "loads_nm") + opt
+
+    @property
     def grid_shape(self) -> tuple:
-        """(presets, grades, speeds, loads, draws): the sample order, slowest first."""
-        return (len(self.presets), len(self.grades), _n(self.speeds_rps), _n(self.loads_nm), self.draws)
+        """Lengths of the `grid_names` axes and the draws: the sample order, slowest
+        first ((presets, grades, speeds, loads, draws) for a spec without optional axes)."""
+        return tuple(_n(getattr(self, k)) for k in self.grid_names) + (self.draws,)
 
     @property
     def group_size(self) -> int:
-        """Samples per (preset, grade) group (contiguous in the sample order)."""
-        return _n(self.speeds_rps) * _n(self.loads_nm) * self.draws
+        """Samples per (preset, grade[, fault]) group (contiguous in the sample order)."""
+        k = 3 if self.faults is not None else 2
+        return math.prod(self.grid_shape[k:])
 
     @property
     def random_axes(self) -> tuple:
         """Names of the parameters drawn per sample (`gearjax.datasets.axes`)."""
-        return tuple(k for k in ("speeds_rps", "loads_nm") if isinstance(getattr(self, k), RandomAxis))
+        out = [k for k in self.grid_names if isinstance(getattr(self, k), RandomAxis)]
+        for e in self.faults or ():
+            out += [ax.name for _, ax in e.random]
+        return tuple(out)
 
     @property
     def n_samples(self) -> int:
@@ -168,15 +232,24 @@ class DatasetSpec:
 
     def labels(self, indices=None) -> dict:
         """Per-sample labels (numpy arrays) of the global `indices` (default: all, in order)."""
-        g = np.arange(self.n_samples, dtype=np.int64) if indices is None else np.asarray(indices, dtype=np.int64)
-        p, gr, s, ld, d = np.unravel_index(g, self.grid_shape)
-        def axis(v, i):
-            return v.sample(self.seed, g) if isinstance(v, RandomAxis) else np.asarray(v, np.float64)[i]
+        from .fault_axis import fault_labels
 
-        return {"sample": g, "preset": np.asarray(self.presets, dtype=object)[p],
-                "grade": np.asarray(self.grades, dtype=np.int64)[gr],
-                "speed_rps": axis(self.speeds_rps, s), "load_nm": axis(self.loads_nm, ld),
-                "draw": d.astype(np.int64)}
+        g = np.arange(self.n_samples, dtype=np.int64) if indices is None else np.asarray(indices, dtype=np.int64)
+        pos = dict(zip(self.grid_names, np.unravel_index(g, self.grid_shape)))
+
+        def axis(k):
+            v = getattr(self, k)
+            return v.sample(self.seed, g) if isinstance(v, RandomAxis) else np.asarray(v, np.float64)[pos[k]]
+
+        out = {"sample": g, "preset": np.asarray(self.presets, dtype=object)[pos["presets"]],
+               "grade": axis("grades").astype(np.int64), "speed_rps": axis("speeds_rps"),
+               "load_nm": axis("loads_nm"), "draw": np.unravel_index(g, self.grid_shape)[-1].astype(np.int64)}
+        if self.faults is not None:
+            out.update(fault_labels(self.faults, pos["faults"], self.seed, g))
+        for k in EXTRA_AXES:
+            if getattr(self, k) is not None:
+                out[k] = axis(k).astype(np.int64) if k == "pitch_grade" else axis(k)
+        return out
 
 
 def load_spec(path) -> DatasetSpec:
@@ -232,7 +305,9 @@ def _validated(s: DatasetSpec) -> dict:
          "precision": _checks.choice("precision", s.precision, PRECISIONS),
          "vmap_width": _checks.integer("advanced.vmap_width", s.vmap_width, 1, 4096),
          "max_abs": _checks.number("advanced.max_abs", s.max_abs, 0.0, None, lo_open=True)}
-    combos = len(presets) * len(v["grades"]) * _n(v["speeds_rps"]) * _n(v["loads_nm"])
+    v.update(_optional_axes(s, presets))
+    combos = math.prod(_n(x) for x in (presets, v["grades"], v["faults"], v["speeds_rps"], v["loads_nm"],
+                                       *(v[k] for k in EXTRA_AXES)) if x is not None)
     v["draws"] = _checks.integer("draws", s.draws, 1, MAX_SAMPLES // combos,
                                  note=f"at most 2^32 samples: the draw keys fold in a 32-bit index; "
                                       f"{combos} combinations")
@@ -250,6 +325,32 @@ def _validated(s: DatasetSpec) -> dict:
     return v
 
 
+def _optional_axes(s: DatasetSpec, presets) -> dict:
+    """The faults axis and the optional numeric axes (None where absent), with the checks
+    that involve several keys."""
+    from .fault_axis import parse_faults
+
+    v = {"faults": None if s.faults is None else parse_faults(s.faults, presets)}
+    for k, (lo, hi, lo_open, unit) in EXTRA_AXES.items():
+        x = getattr(s, k)
+        if x is None:
+            v[k] = None
+        elif k == "pitch_grade":
+            v[k] = _values_or_axis(k, x, lo, hi, unit=unit, integer=True)
+        else:
+            v[k] = _values_or_axis(k, x, lo, hi, lo_open=lo_open, unit=unit)
+    for phase, amp in (("ecc_phase_pinion_deg", "ecc_pinion_um"), ("ecc_phase_gear_deg", "ecc_gear_um")):
+        if v[phase] is not None and v[amp] is None:
+            raise ValueError(f"{phase}: needs {amp} (an eccentricity phase without its amplitude)")
+    if v["pitch_grade"] is not None and v["f_pt_um"] is not None:
+        raise ValueError("f_pt_um: give pitch_grade or f_pt_um, not both")
+    if v["path_resonance_hz"] is None:
+        for k in ("path_zeta", "path_gain"):
+            if v[k] is not None:
+                raise ValueError(f"{k}: needs path_resonance_hz (the transmission path's resonance)")
+    return v
+
+
 def _n(v) -> int:
     """Grid length of a parameter: its number of values, 1 for a random axis."""
     return 1 if isinstance(v, RandomAxis) else len(v)
@@ -260,24 +361,32 @@ def _top(v) -> float:
     return v.bounds[1] if isinstance(v, RandomAxis) else max(v)
 
 
-def _values_or_axis(name, v, lo, hi, *, lo_open: bool = False, unit: str = ""):
+def _values_or_axis(name, v, lo, hi, *, lo_open: bool = False, unit: str = "", integer: bool = False):
     """A grid (list of numbers) or a random axis (a distribution table, or a `RandomAxis`)."""
     if isinstance(v, RandomAxis):
         v = v.to_dict()
     if isinstance(v, dict):
-        return parse_axis(name, v, lo, hi, lo_open=lo_open, unit=unit)
-    return _checks.number_list(name, v, lo, hi, lo_open=lo_open, unit=unit)
+        return parse_axis(name, v, lo, hi, lo_open=lo_open, unit=unit, integer=integer)
+    return _checks.number_list(name, v, lo, hi, lo_open=lo_open, unit=unit, integer_values=integer)
 
 
-def _grades(grades, source) -> tuple:
+def _grades(grades, source):
+    """A grid of grades, or a random grade (dist "choice" or "integer"), each valid for source."""
     from ..mesh.deviations import ProfileErrorSpec
 
-    out = _checks.number_list("grades", grades, integer_values=True)
-    for i, g in enumerate(out):
+    if isinstance(grades, (dict, RandomAxis)):
+        out = _values_or_axis("grades", grades, 0, 100, integer=True)
+        vals = out.values if out.dist == "choice" else tuple(range(int(out.low), int(out.high) + 1))
+        label = "grades.values" if out.dist == "choice" else "grades.high"
+    else:
+        out = vals = _checks.number_list("grades", grades, integer_values=True)
+        label = "grades"
+    for i, g in enumerate(vals):
         try:
-            ProfileErrorSpec(grade=g, source=source)
+            ProfileErrorSpec(grade=int(g), source=source)
         except ValueError as e:
-            raise ValueError(f"grades[{i}]: {e}") from None
+            where = f"{label}[{i}]" if label != "grades.high" else f"grades (grade {int(g)})"
+            raise ValueError(f"{where}: {e}") from None
     return out
 
 
@@ -285,6 +394,7 @@ def _check_physics(s: DatasetSpec) -> None:
     """Channels of every preset's train, and fs >= 6 x the mesh frequency at every speed
     (`dynamics.simulate.check_operating_point`: twice the third mesh harmonic)."""
     from ..dynamics.simulate import _channel_rows, check_operating_point
+    from ..mesh.modulation import PitchErrorSpec
     from ..presets import get_train
 
     for p in s.presets:
@@ -297,12 +407,48 @@ def _check_physics(s: DatasetSpec) -> None:
             check_operating_point(train, s.fs_hz, _top(s.speeds_rps), _top(s.loads_nm))
         except ValueError as e:
             raise ValueError(f"{e} (preset {p})") from None
+        if s.zeta is not None and train.rig.damping != "modal":
+            raise ValueError(f"zeta: the rig of preset {p} has {train.rig.damping!r} damping, not modal")
+        geo = train.stages[0].geometry
+        if any(getattr(s, k) is not None for k in MODULATION_KEYS[:4]) and geo.crowning_um > 0:
+            raise ValueError(f"ecc_pinion_um: eccentricity on a crowned stage is not supported (preset {p})")
+        if s.pitch_grade is not None:
+            for a in _bounds_of(s.pitch_grade):
+                try:
+                    PitchErrorSpec(grade=int(a)).tolerances_um(geo)
+                except ValueError as e:
+                    raise ValueError(f"pitch_grade: {e} (preset {p})") from None
+    if s.faults is not None and s.solver == "etdrk4":
+        for e in s.faults:
+            if e.random:
+                raise ValueError(f"faults[{e.index}].{e.random[0][0]}: random fault sizes need solver = 'modal' "
+                                 f"(solver = 'etdrk4' takes fixed faults only)")
+    if s.path_resonance_hz is not None:
+        # the chain's linear convolution: the path's response decays within the record
+        # (14 time constants, `MeasurementChain.check_signal`)
+        zmin = 0.05 if s.path_zeta is None else min(_bounds_of(s.path_zeta))
+        fmin = min(_bounds_of(s.path_resonance_hz))
+        decay = 14.0 / (2 * math.pi * zmin * fmin)
+        if decay > s.duration_s:
+            key = "path_zeta" if s.path_zeta is not None else "path_resonance_hz"
+            raise ValueError(f"{key}: the path's decay time 14 / (2 pi path_zeta path_resonance_hz) = {decay:.3g} s "
+                             f"at the lowest values exceeds duration_s = {s.duration_s:g} s (raise them or the "
+                             f"duration)")
+
+
+def _bounds_of(v) -> tuple:
+    """Every value a grid takes, or a random axis' (smallest, largest)."""
+    return v.bounds if isinstance(v, RandomAxis) else tuple(v)
 
 
 # ---------------------------------------------------------------- output
 def _plain(v):
+    from .fault_axis import FaultEntry
+
     if isinstance(v, RandomAxis):
         return v.to_dict()
+    if isinstance(v, tuple) and v and isinstance(v[0], FaultEntry):
+        return [e.to_plain() for e in v]
     return list(v) if isinstance(v, tuple) else v
 
 

@@ -117,8 +117,27 @@ def _dataset(spec: DatasetSpec, chunk: int):
                 "speed_rps": ("sample", lab["speed_rps"], {"units": "rev/s"}),
                 "load_nm": ("sample", lab["load_nm"], {"units": "N m"}),
                 "draw": ("sample", lab["draw"]),
-                "seed": ("sample", np.full(n, spec.seed, dtype=np.int64))},
+                "seed": ("sample", np.full(n, spec.seed, dtype=np.int64)),
+                **{k: ("sample", v, _label_attrs(k)) for k, v in lab.items() if k not in _LABELS}},
         attrs=attrs)
+
+
+#: units of the optional axes' labels (the name's suffix otherwise)
+_UNITS = {"_um": "um", "_mm": "mm", "_deg": "deg", "_db": "dB", "_hz": "Hz"}
+
+
+def _label_attrs(name: str) -> dict:
+    """Attributes of an optional axis' label (units from the name, where it has one)."""
+    if name.startswith("fault"):
+        desc = {"fault": "index into the spec's faults list", "fault_type": "fault type ('healthy': none)",
+                "fault_wheel": "faulted wheel ('' if healthy)", "fault_tooth": "faulted tooth (NaN if healthy)"}
+        attrs = {"long_name": desc.get(name, f"fault size {name[6:]} (NaN where the fault has none)")}
+    else:
+        attrs = {"long_name": f"spec axis {name}"}
+    for suffix, unit in _UNITS.items():
+        if name.endswith(suffix):
+            attrs["units"] = unit
+    return attrs
 
 
 def _creating_prefix(out: Path) -> str:
@@ -132,7 +151,7 @@ def create_store(spec: DatasetSpec, out: Path, chunk: int) -> None:
     out = Path(out)
     n, nch, T = spec.n_samples, len(spec.channels), spec.n_time
     enc = {"signals": {"chunks": (chunk, nch, T)}, "valid": {"chunks": (chunk,)}}
-    enc.update({c: {"chunks": (n,)} for c in _LABELS})
+    enc.update({c: {"chunks": (n,)} for c in _LABELS + tuple(k for k in spec.labels([0]) if k not in _LABELS)})
     tmp = out.with_name(f"{_creating_prefix(out)}{os.getpid()}-{uuid.uuid4().hex[:8]}")
     try:
         with quiet():

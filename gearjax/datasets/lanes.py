@@ -1,0 +1,261 @@
+"""Per-sample inputs of a block of dataset samples (the spec's optional axes).
+
+A block is `vmap_width` lanes (samples) of one (preset, grade, fault) group
+(`gearjax.datasets.runner`); here each lane gets its own:
+
+- profile errors of its grade (a random grade: one draw per distinct grade of the block,
+  lanes selected; an ideal lane's force is zero);
+- a fault: the group's solver is that of `Simulator(faults=[the fault at mid-range sizes])`
+  (a fixed fault: exactly that path); random sizes add per-lane faulty GMS tables
+  (`fault_axis.gms_tables`, a `BatchedGMS` over the fault period) and the fault's
+  displacement force (the modal basis and damping stay those of the nominal sizes);
+- eccentricity (`EccentricityForce` with per-lane amplitudes and phases) and pitch
+  deviations (`draw_pitch_deviations` from fold_in(draw key, PITCH_STREAM), as
+  `modulated_excitations`; f_pt_um scales a 1 um draw: the draw is homogeneous of degree
+  one in (f_pt, F_p), F_p = 3 f_pt) on the first stage, summed with the profile errors and
+  the fault force into one `PeriodicForce` over the hunting period (N_TABLE points per mesh);
+- modal damping zeta (the solver rebuilt per lane with `with_damping`, under vmap);
+- after the simulation, the measurement chain (`MeasurementChain` with one resonance, the
+  lane's parameters as `ChainParams`; noise from `noise_keys(seed, [g])` with the
+  channel index folded in, as `MeasurementChain.apply_to_result`).
+"""
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .fault_axis import N_PHASE, gms_tables
+from .spec import CHAIN_KEYS, EXTRA_AXES, MODULATION_KEYS, DatasetSpec
+
+__all__ = ["uses_lanes", "run_block", "apply_chain", "check_fault_gms", "N_TABLE"]
+
+N_TABLE = 1024               # points per mesh of the summed excitation table (a multiple of N_PHASE)
+_CACHE: dict = {}
+
+
+def uses_lanes(spec: DatasetSpec) -> bool:
+    """Whether the spec has any optional axis (else the runner's original path runs)."""
+    from .axes import RandomAxis
+
+    return (spec.faults is not None or isinstance(spec.grades, RandomAxis)
+            or any(getattr(spec, k) is not None for k in EXTRA_AXES if k not in CHAIN_KEYS))
+
+
+def _select(mask, a, b):
+    """Lane-wise select of two batched pytrees (leading axis = lanes)."""
+    return jax.tree_util.tree_map(lambda x, y: jnp.where(mask.reshape((-1,) + (1,) * (x.ndim - 1)), x, y), a, b)
+
+
+def _profile(spec, sim, grades, keys):
+    """Per-stage batched profile-error excitations for per-lane grades (None: all ideal)."""
+    from ..mesh.deviations import ProfileErrorSpec
+
+    out = None
+    for gv in sorted(set(int(x) for x in grades)):
+        e = sim.draw_excitations(keys, ProfileErrorSpec(grade=gv, source=spec.source))
+        if e is None:
+            continue
+        m = jnp.asarray(np.asarray(grades) == gv)
+        if bool(jnp.all(m)):
+            return e
+        out = tuple(x.scaled(m.astype(jnp.float64)) for x in e) if out is None else \
+            tuple(_select(m, x, o) for x, o in zip(e, out))
+    return out
+
+
+def _lane(L, key, default=0.0):
+    return jnp.asarray(np.asarray(L[key], np.float64)) if key in L else jnp.full(len(L["sample"]), default)
+
+
+def _modulation(spec, sim, L, keys, lookup) -> list:
+    """Batched eccentricity and pitch excitations of the first stage (lanes of L)."""
+    from ..mesh.modulation import (PITCH_STREAM, Eccentricity, EccentricityForce, PitchErrorSpec,
+                                   draw_pitch_deviations, eccentricity_excitation, pitch_excitation)
+
+    train, st = sim.train, sim.train.stages[0]
+    W = len(L["sample"])
+    parts = []
+    if any(k in L for k in MODULATION_KEYS[:4]):
+        nom = eccentricity_excitation(train, Eccentricity.both(1.0), 0, lookup=lookup)
+        b = lambda v: jnp.broadcast_to(v, (W,) + v.shape)  # noqa: E731
+        e_m = jnp.stack([_lane(L, "ecc_pinion_um"), _lane(L, "ecc_gear_um")], -1) * 1e-6
+        ph = jnp.deg2rad(jnp.stack([_lane(L, "ecc_phase_pinion_deg"), _lane(L, "ecc_phase_gear_deg")], -1))
+        parts.append(EccentricityForce(gms=b(nom.gms), e_m=e_m, phase=ph, hx=b(nom.hx), hy=b(nom.hy),
+                                       teeth=nom.teeth, lookup=lookup))
+    if "pitch_grade" in L or "f_pt_um" in L:
+        pkeys = jax.vmap(lambda k: jax.random.fold_in(k, PITCH_STREAM))(keys)
+        draw = lambda ps: jax.vmap(lambda k: draw_pitch_deviations(k, st.geometry, ps))(pkeys)  # noqa: E731
+        if "f_pt_um" in L:
+            P, G = draw(PitchErrorSpec(f_pt_um=1.0))
+            s = _lane(L, "f_pt_um")[:, None]
+            P, G = P * s, G * s
+        else:
+            P = G = None
+            for gv in sorted(set(int(x) for x in L["pitch_grade"])):
+                Pg, Gg = draw(PitchErrorSpec(grade=gv))
+                m = jnp.asarray(np.asarray(L["pitch_grade"]) == gv)
+                P, G = (Pg, Gg) if P is None else _select(m, (Pg, Gg), (P, G))
+        parts.append(pitch_excitation(st.geometry, P, G, st.gms, st.deviations))
+    return parts
+
+
+@eqx.filter_jit
+def _table(parts, tau):
+    return sum(jax.vmap(lambda e: e.force(tau))(p) for p in parts)
+
+
+def _fault_gms(spec, sim, entry, L):
+    """(BatchedGMS of the first mesh, the fault's force as a batched PeriodicForce or None)."""
+    from ..dynamics.modal import BatchedGMS
+    from ..dynamics.ode import PeriodicForce
+
+    st = sim.train.stages[0]
+    vals = {k: np.asarray(L[f"fault_{k}"], np.float64) for k, _ in entry.random}
+    g, f, P = gms_tables(st, entry, vals, len(L["sample"]))
+    force = PeriodicForce(values=jnp.asarray(f), n_per_mesh=N_PHASE, lookup="mesh") if np.any(f != 0) else None
+    return BatchedGMS.from_tables(g, n_periods=P), force
+
+
+def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarray:
+    """Signals (W, channels, T) float64 of one block of lanes (labels L, draw keys)."""
+    from ..mesh.modulation import _stage_lookup
+    from ..dynamics.ode import PeriodicForce
+
+    train = sim.train
+    exc = _profile(spec, sim, L["grade"], keys)
+    gms, fforce = None, None
+    if entry is not None and entry.random:
+        # random sizes: per-lane GMS tables and fault force (the simulator's and the
+        # solver's own fault force, that of the nominal sizes, is left out)
+        bg, fforce = _fault_gms(spec, sim, entry, L)
+        gms = (bg,) + (None,) * (len(train.stages) - 1)
+        solver = eqx.tree_at(lambda s: s.fault_forces, solver, (None,) * len(train.stages),
+                             is_leaf=lambda x: x is None)
+    base = exc[0] if exc is not None else None
+    lookup = getattr(base, "lookup", None) or _stage_lookup(train.stages[0])
+    parts = _modulation(spec, sim, L, keys, lookup) + ([fforce] if fforce is not None else [])
+    if parts:
+        H = math.lcm(train.stages[0].geometry.teeth_pinion, train.stages[0].geometry.teeth_gear)
+        tau = jnp.arange(H * N_TABLE, dtype=jnp.float64) / N_TABLE
+        vals = _table(tuple(parts) + ((base,) if base is not None else ()), tau)
+        total = PeriodicForce(values=vals, n_per_mesh=N_TABLE, lookup=lookup)
+        exc = (total,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
+    sp, ld = jnp.asarray(L["speed_rps"]), jnp.asarray(L["load_nm"])
+    if "zeta" in L:
+        return np.asarray(_run_damped(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
+    if spec.solver == "modal":
+        return np.asarray(solver.run_batch(sp, ld, exc, gms))
+    return np.asarray(sim.run_batch(sp, ld, exc))
+
+
+def _one(tree):
+    return jax.tree_util.tree_map(lambda v: v[None], tree)
+
+
+@eqx.filter_jit
+def _modal_damped(solver, rig, zeta, sp, ld, excs, gms, ev):
+    def one(z, s, l, e, g):
+        return solver.with_damping(z, rig)(s[None], l[None], _one(e), _one(g), ev)[0]
+    return jax.vmap(one)(zeta, sp, ld, excs, gms)
+
+
+@eqx.filter_jit
+def _sim_damped(sim, zeta, sp, ld, exc):
+    return jax.vmap(lambda z, s, l, e: sim.with_damping(z)(s, l, e))(zeta, sp, ld, exc)
+
+
+def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
+    """The block with modal damping zeta per lane (solver rebuilt per lane, vmapped)."""
+    from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
+
+    if spec.solver != "modal":
+        return _sim_damped(sim, zeta, sp, ld, exc)
+    solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
+    excs = tuple(exc) if exc is not None else None
+    ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
+    if excs is not None:
+        excs = _resolve_jit(solver, excs, solver.table_points(excs))
+    return _modal_damped(solver, sim.train.rig, zeta, sp, ld, excs, gms, ev)
+
+
+# ---------------------------------------------------------------------- chain
+def _chain(spec: DatasetSpec):
+    """The chain's structure (its parameters come per sample): one resonance if
+    path_resonance_hz is given (placeholder values), noise if snr_db is."""
+    from ..chain import MeasurementChain
+
+    res = ((1e6, 1.0, 1.0),) if spec.path_resonance_hz is not None else ()
+    return MeasurementChain(resonances=res, snr_db=0.0 if spec.snr_db is not None else None)
+
+
+@jax.jit
+def _fold(keys, c):
+    return jax.vmap(lambda k: jax.random.fold_in(k, c))(keys)
+
+
+def _chain_fn(chain, fs):
+    key = ("chain", chain, fs)
+    if key not in _CACHE:
+        def one(x, keys, params):
+            y = chain.filter(x, fs, params)
+            return jax.vmap(chain.add_noise, in_axes=(0, 0, None))(y, keys, params) if chain.snr_db is not None else y
+        _CACHE[key] = jax.jit(one)
+    return _CACHE[key]
+
+
+def apply_chain(spec: DatasetSpec, out: np.ndarray, lab: dict) -> np.ndarray:
+    """The measurement chain on the acceleration channels of every finite sample (in place)."""
+    from ..chain import ChainParams, noise_keys
+
+    if not any(getattr(spec, k) is not None for k in CHAIN_KEYS):
+        return out
+    chain = _chain(spec)
+    meas = [c for c, n in enumerate(spec.channels) if not n.startswith(("speed_", "mesh_force_", "dte_"))]
+    if not meas:
+        return out
+    fn = _chain_fn(chain, float(spec.fs_hz))
+    n = len(lab["sample"])
+    get = lambda k, d: np.asarray(lab[k], np.float64) if k in lab else np.full(n, d)  # noqa: E731
+    f, z, gn, snr = get("path_resonance_hz", 1e6), get("path_zeta", 0.05), get("path_gain", 1.0), get("snr_db", np.nan)
+    keys = noise_keys(spec.seed, lab["sample"])
+    for i in range(n):
+        if not np.all(np.isfinite(out[i])):
+            continue
+        params = ChainParams(freq_hz=jnp.asarray([f[i]]), zeta=jnp.asarray([z[i]]), gain=jnp.asarray([gn[i]]),
+                             direct_gain=jnp.asarray(chain.direct_gain, jnp.float64), snr_db=jnp.asarray(snr[i]))
+        ck = jnp.stack([jax.random.fold_in(keys[i], c) for c in meas])
+        out[i, meas] = np.asarray(fn(jnp.asarray(out[i, meas]), ck, params))
+    return out
+
+
+# ---------------------------------------------------------------------- checks before a run
+def check_fault_gms(spec: DatasetSpec) -> None:
+    """Refuse (ValueError naming faults[i]) a fault whose GMS, at some corner of its random
+    sizes, falls below 5 % of its mean: the modal solver's phase linearisation fails
+    there (`ModalSolver`'s own check); such faults need solver = 'etdrk4'."""
+    from ..presets import get_train
+
+    if spec.faults is None or spec.solver != "modal":
+        return
+    W = spec.vmap_width
+    for p in spec.presets:
+        st = get_train(p).stages[0]
+        for e in spec.faults:
+            if e.healthy:
+                continue
+            corners = e.corners()
+            names = [k for k, _ in e.random]
+            for a in range(0, len(corners), W):
+                part = corners[a:a + W]
+                part = part + [part[-1]] * (W - len(part))        # the block width: one compile
+                vals = {k: np.array([getattr(c, k) for c in part], np.float64) for k in names}
+                g, _, _ = gms_tables(st, e, vals, W)
+                r = float(np.min(g.min(-1) / g.mean(-1)))
+                if r < 0.05:
+                    raise ValueError(f"faults[{e.index}]: its GMS falls to {r:.3g} of its mean on preset {p} "
+                                     f"(contact lost), outside the modal solver's valid range (phase 'state'); "
+                                     f"use solver = 'etdrk4' (fixed sizes)")
