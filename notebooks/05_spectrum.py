@@ -28,7 +28,16 @@
 # The measured part needs the records in `shared/data/phm09-helical1/` (or
 # `$GEARJAX_PHM09_DIR`); without them it is skipped with a message.
 #
-# `GEARJAX_FAST=1`: 20 kHz, 0.2 s (khk) / 0.25 s (phm09) signals; full: 50 kHz, 2 s.
+# `GEARJAX_FAST=1`: 20 kHz, 0.2 s (khk) / 0.5 s (phm09) signals; full: 50 kHz, 2 s.
+#
+# **Anti-aliasing.** A simulated acceleration is the instantaneous value at each sample;
+# a measuring system low-passes before it samples. The simulated signals hold mesh
+# harmonics far above 10 kHz (driven through the train's high modes), which sampling at
+# 20 kHz folds into the band: at 30 rps the PHM09 train's stage-1 harmonics 480 k Hz land
+# on the 160 Hz grid (gcd(480, 20000)), i.e. at multiples of 26.67 output orders, where an
+# earlier version of this notebook showed its strongest simulated peaks (26.7, 53.3, 106.7,
+# 133.3). So every simulation here runs at `Q` x the analysis rate and is decimated with
+# an anti-aliasing filter (`gearjax.signals.decimate`), dropping the filter's edges.
 
 # %%
 import json
@@ -50,6 +59,9 @@ from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_F
 
 T0 = time.time()
 FS = 20_000.0 if FAST else 50_000.0
+Q = 8 if FAST else 4                # simulate at Q x FS, decimate (anti-aliased) to FS
+TRIM = 40                           # decimated samples dropped at each end (filter edges)
+PAD = (2 * TRIM + 2) / FS           # extra simulated time for them [s]
 SPR = 256 if FAST else 512          # angular samples per input revolution
 SPEED = 30.0                        # rps (the PHM09 record's nominal speed)
 spec = ProfileErrorSpec(grade=7)
@@ -62,6 +74,11 @@ def output_order_spectrum(x, fs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
     return o, a, r.n_rev
 
 
+def band_limited(y):
+    """A signal simulated at Q x FS, anti-aliased and decimated to FS, edges dropped."""
+    return S.decimate(y, Q)[TRIM:-TRIM]
+
+
 # %% [markdown]
 # ## Simulated khk
 #
@@ -70,12 +87,12 @@ def output_order_spectrum(x, fs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
 
 # %%
 DUR_K = 0.2 if FAST else 2.0
-sim_k = Simulator(get_train("khk"), fs_hz=FS, duration_s=DUR_K, settle_s=0.05 if FAST else None,
+sim_k = Simulator(get_train("khk"), fs_hz=Q * FS, duration_s=DUR_K + PAD, settle_s=0.05 if FAST else None,
                   channels=("vertical", "speed_in"))
 rk = sim_k.simulate(SPEED, 15.0, spec=spec, seed=1)
 ratio_k = 40 / 20
-o_k, a_k, nrev_k = output_order_spectrum(rk.channels["vertical"][0], FS, speed_hz=rk.channels["speed_in"][0],
-                                         ratio=ratio_k)
+o_k, a_k, nrev_k = output_order_spectrum(band_limited(rk.channels["vertical"][0]), FS,
+                                         speed_hz=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
 mesh_k = [40, 80, 120]
 tg, amp = S.mesh_harmonic_amplitudes(o_k, a_k, 40, 3, sidebands=2, sideband_spacing=1.0,
                                      search_width=0.3)
@@ -104,63 +121,88 @@ plt.show()
 # ## PHM09 helical gearbox: simulated vs measured
 #
 # The load of the PHM09 records is not published. If the calibration of notebook 06 has
-# been run (`gearjax/data/phm09_fit.json`), its fitted torque of the "High" label, damping
-# and channel gain are used; otherwise 3.5 N m (the assumed torque of the "High" label in
-# notebook 06: the lighter load), zeta 0.05 and gain 1.
+# been run (`gearjax/data/phm09_fit.json`), the **calibrated model** is simulated
+# (`gearjax.calibrate.calibrated_model`: the fit's damping, damping frame, error scale,
+# torque of the "High" label and channel gains; the fit's error scale and gain go
+# together: RMS ~ gain x error scale); otherwise the uncalibrated model (3.5 N m, the
+# assumed torque of the "High" label in notebook 06, zeta 0.05, DIN7, gain 1).
+# The simulated record is 15 input revolutions (fast) or 60 (full): 15 is the train's
+# whole period with profile errors (hunting periods: 3 input revolutions for 16:48,
+# 15 for 24:40), so every line falls on a bin.
 
 # %%
+from gearjax.calibrate import calibrated_model  # noqa: E402
+
 fit_path = Path(gearjax.__file__).parent / "data" / "phm09_fit.json"
 fit = json.loads(fit_path.read_text()) if fit_path.is_file() else None
-load_p, zeta_p, gain_p = 3.5, None, 1.0
+DUR_P = (15 if FAST else 60) / SPEED
+CH = ("input", "output")
 if fit is not None:
-    load_p = float(fit.get("torque_nm_per_label", {}).get("High", load_p))
-    zeta_p = fit.get("damping")
-    gain_p = float(fit.get("gain", {}).get("input", 1.0))
-    print(f"using {fit_path.name}: torque High {load_p:.3g} N m, damping {zeta_p}, gain {gain_p:.3g}")
+    model = calibrated_model({**fit, "fs_hz": Q * FS, "duration_s": DUR_P + PAD})
+    rp = model.simulate(SPEED, load_label="High", draws=1, seed=0)
+    sim_p = {ch: band_limited(rp.channels[ch][0]) for ch in CH}
+    print(f"calibrated model of {fit_path.name}: torque High {model.torque_nm_per_label['High']:.3g} N m, "
+          f"damping {float(model.damping[0]):.3g} ({model.damping_frame}), error scale {model.spec.scale_f_f:.3g}, "
+          f"gains " + ", ".join(f"{c} {model.gains[c]:.3g}" for c in CH))
 else:
-    print("no phm09_fit.json: uncalibrated (3.5 N m, zeta 0.05, gain 1)")
-DUR_P = 0.25 if FAST else 2.0
-sim_p = Simulator(get_train("phm09_helical"), fs_hz=FS, duration_s=DUR_P, settle_s=0.05 if FAST else None,
-                  channels=("input", "speed_in"), zeta=zeta_p)
-rp = sim_p.simulate(SPEED, load_p, spec=spec, seed=1)
-o_p, a_p, nrev_p = output_order_spectrum(gain_p * rp.channels["input"][0], FS, speed_hz=rp.channels["speed_in"][0],
-                                         ratio=5.0)
-a_p_mesh = S.mesh_harmonic_amplitudes(o_p, a_p, 40, 4, search_width=0.5)[1][:, 0]
-print(f"phm09 simulated: {nrev_p} input revolutions; amplitudes at output orders 40, 80, 120, 160: "
-      + ", ".join(f"{v:.2e}" for v in a_p_mesh) + " g")
+    print("no phm09_fit.json: uncalibrated (3.5 N m, zeta 0.05, DIN7, gain 1)")
+    sim_pu = Simulator(get_train("phm09_helical"), fs_hz=Q * FS, duration_s=DUR_P + PAD,
+                       settle_s=0.05 if FAST else None, channels=CH)
+    rp = sim_pu.simulate(SPEED, 3.5, spec=spec, seed=0)
+    sim_p = {ch: band_limited(rp.channels[ch][0]) for ch in CH}
+spec_p = {}
+for ch in CH:         # the fitted model's mesh phase follows the nominal rotation: resample at the nominal speed
+    o_p, a_p, nrev_p = output_order_spectrum(sim_p[ch], FS, speed_hz=SPEED, ratio=5.0)
+    spec_p[ch] = (o_p, a_p)
+    a_p_mesh = S.mesh_harmonic_amplitudes(o_p, a_p, 40, 4, search_width=0.5)[1][:, 0]
+    print(f"phm09 simulated {ch}: {nrev_p} input revolutions; amplitudes at output orders 40, 80, 120, 160: "
+          + ", ".join(f"{v:.2e}" for v in a_p_mesh) + " g")
+
+# with ideal gears the response repeats every stage-2 mesh (1/8 input revolution): its lines
+# must sit at multiples of 40 output orders (tests/test_phm09_orders.py checks this too)
+sim_i = Simulator(get_train("phm09_helical"), fs_hz=Q * FS, duration_s=6 / SPEED + PAD, settle_s=0.1,
+                  channels=("input",))
+r_i = S.angular_resample(band_limited(sim_i.simulate(SPEED, 3.5).channels["input"][0]), FS, speed_hz=SPEED,
+                         samples_per_rev=SPR)
+o_i, a_i = S.order_spectrum(r_i.x, SPR, normalise_to="output", ratio=5.0)   # rectangular: lines on bins
+m_i = (o_i > 1) & (o_i < 250)
+on_grid = float(np.sum(a_i[m_i & (np.abs(o_i - 40 * np.round(o_i / 40)) < 0.5)] ** 2) / np.sum(a_i[m_i] ** 2))
+print(f"ideal gears, input channel: {100 * on_grid:.2f} % of the power (1-250 output orders) at multiples of 40")
+assert on_grid > 0.99, "ideal-gear lines must sit at the mesh orders (multiples of 40 output orders)"
 
 from gearjax._notebook import phm09_dir  # noqa: E402
 
 rec = None if phm09_dir() is None else phm09_dir() / "helical 1_30hz_High_1.zip"
+meas = {}
 if rec is None:
     print("PHM09 records not found (set GEARJAX_PHM09_DIR): skipping the measured spectrum")
-    meas = None
 else:
     from gearjax.data.phm09 import load_run
 
     ds = load_run(rec)
     fs_m = ds.attrs["fs_hz"]
-    x = ds["input"].values
     tach = ds["tach"].values
-    if FAST:                             # 1 s of the 4 s record
-        n = int(fs_m)
-        x, tach = x[:n], tach[:n]
-    o_m, a_m, nrev_m = output_order_spectrum(x, fs_m, tach=tach, ratio=5.0)
-    meas = (o_m, a_m)
-    print(f"measured {rec.name}: {ds.attrs['measured_input_speed_hz']:.2f} Hz input, {nrev_m} revolutions used")
-    a_m_mesh = S.mesh_harmonic_amplitudes(o_m, a_m, 40, 4, search_width=0.5)[1][:, 0]
-    bg_m = np.median(a_m[(o_m > 5) & (o_m < 170)])
-    print("measured amplitudes at output orders 40, 80, 120, 160: " + ", ".join(f"{v:.2e}" for v in a_m_mesh)
-          + f" g (background {bg_m:.1e} g)")
-    assert a_m_mesh[1] > 5 * bg_m, "the measured input mesh (output order 80) must stand out"
+    n = int(fs_m) if FAST else tach.size          # fast: 1 s of the 4 s record
+    for ch in CH:
+        o_m, a_m, nrev_m = output_order_spectrum(ds[ch].values[:n], fs_m, tach=tach[:n], ratio=5.0)
+        meas[ch] = (o_m, a_m)
+        a_m_mesh = S.mesh_harmonic_amplitudes(o_m, a_m, 40, 4, search_width=0.5)[1][:, 0]
+        bg_m = np.median(a_m[(o_m > 5) & (o_m < 170)])
+        print(f"measured {ch} ({rec.name}, {ds.attrs['measured_input_speed_hz']:.2f} Hz, {nrev_m} revolutions): "
+              "amplitudes at output orders 40, 80, 120, 160: " + ", ".join(f"{v:.2e}" for v in a_m_mesh)
+              + f" g (background {bg_m:.1e} g)")
+        if ch == "input":
+            assert a_m_mesh[1] > 5 * bg_m, "the measured input mesh (output order 80) must stand out"
 
-fig, ax = plt.subplots(figsize=(12, 4.5), constrained_layout=True)
-if meas is not None:
-    ax.plot(meas[0], meas[1], "k", lw=0.7, label="measured (PHM09 helical 1, 30 Hz High)")
-plot_order_spectrum(o_p, a_p, [40, 80, 120, 160], sideband_spacing=(5.0, 1.0), ax=ax, n_sidebands=2,
-                    order_range=(0, 175), log=True, label="simulated phm09_helical", color="m",
-                    title="PHM09 helical gearbox, input accelerometer: order spectrum, output orders")
-ax.set_ylim(bottom=1e-4)
+fig, axs = plt.subplots(2, 1, figsize=(12, 8), sharex=True, constrained_layout=True)
+for ax, ch in zip(axs, CH):
+    if ch in meas:
+        ax.plot(meas[ch][0], meas[ch][1], "k", lw=0.7, label="measured (PHM09 helical 1, 30 Hz High)")
+    plot_order_spectrum(*spec_p[ch], [40, 80, 120, 160], sideband_spacing=(5.0, 1.0), ax=ax, n_sidebands=2,
+                        order_range=(0, 175), log=True, label="simulated phm09_helical (calibrated)" if fit else
+                        "simulated phm09_helical", color="m",
+                        title=f"PHM09 helical gearbox, {ch} accelerometer: order spectrum, output orders")
+    ax.set_ylim(bottom=1e-5)
 save(fig, "fig16_phm09_spectrum")
 plt.show()
 print(f"notebook time {time.time() - T0:.1f} s")
@@ -176,3 +218,13 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # order spectrum (Hann window, g 0-peak), which has the same peaks on a different scale.
 # The measured spectrum also carries the idler mesh family (40 k) and components the model
 # does not have (bearings, motor, sensor mounting).
+#
+# **Where the simulated energy is.** The simulated spectrum's strongest lines are not the
+# mesh lines but 105-125 and ~170 output orders: Eq. 14's waviness term, 2.5 (16-tooth
+# pinion) or 3.5 waves per profile with a random phase per tooth, puts the stage-1
+# excitation's energy near 1.5 mesh orders (120 output orders at 30 rps; only 6 % of it on
+# the mesh harmonics in a DIN7 draw), and ~170 orders is the 1016 Hz mode. The measured
+# gearbox's mesh lines stand out instead, so its errors are more alike from tooth to tooth
+# than the drawn ones. The fit matches RMS only; the mesh lines at 40 and 80 output orders
+# remain well below the measured ones (numbers: docs/calibration.md, "PHM09 spectrum:
+# orders").

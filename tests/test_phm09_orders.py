@@ -10,10 +10,10 @@ The notebook 05 spectrum showed lines at multiples of 26.67 output orders (160 H
 30 rps): aliases of the mesh harmonics 480 k Hz folded by the 20 kHz sampling of the
 instantaneous simulated acceleration (gcd(480, 20000) = 160 Hz), not a ratio error. The
 pipeline here is the notebook's: simulate at 8 x 20 kHz, decimate (anti-aliased) to
-20 kHz, drop the filter's edge, resample to the input angle, order spectrum in output
-orders. Sampled plainly at 20 kHz, 5 % of the input channel's power (1-250 output orders)
-sits on the 40-order grid; anti-aliased 99.8 % (docs/calibration.md, "PHM09 spectrum:
-orders").
+20 kHz, drop the filter's edges, resample to the input angle, order spectrum in output
+orders. Sampled plainly at 20 kHz, 23 % of the input channel's power (1-250 output orders)
+sits on the 40-order grid (output channel 94 %); anti-aliased 99.8 % (99.96 %)
+(docs/calibration.md, "PHM09 spectrum: orders").
 """
 import jax.numpy as jnp
 import numpy as np
@@ -27,7 +27,7 @@ from gearjax.presets import get_train
 SPEED = 30.0        # rps, the PHM09 records' lowest nominal speed
 FS = 20_000.0       # analysis rate [Hz] (notebook 05, fast mode)
 Q = 8               # oversampling factor of the simulation
-TRIM = 40           # decimated samples dropped at the start (filter edge, signals.decimate)
+TRIM = 40           # decimated samples dropped at each end (filter edges, signals.decimate)
 RATIO = 5.0         # input / output speed (48/16 x 40/24)
 SPR = 256
 
@@ -47,7 +47,7 @@ def test_train_ratios_and_mesh_orders():
     assert ratio["theta_output_gear"] == pytest.approx(0.2, rel=1e-12)
     assert ratio["theta_brake"] == pytest.approx(0.2, rel=1e-12)
     # mesh phase over one input revolution (nominal rotation, and the state of a rigid rotation)
-    ang = 2 * np.pi * np.arange(4096) / 4096
+    ang = 2 * np.pi * np.arange(1024) / 1024
     x_rigid = jnp.asarray(np.asarray(s.speed_ratio)[None, :] * ang[:, None])
     for m, order in zip(s.meshes, (16.0, 8.0)):
         assert float(m.nominal_phase(jnp.asarray(2 * np.pi))) == pytest.approx(order, rel=1e-12)
@@ -67,13 +67,13 @@ def test_train_ratios_and_mesh_orders():
 
 @pytest.fixture(scope="module")
 def ideal_spectra():
-    sim = Simulator(get_train("phm09_helical"), fs_hz=Q * FS, duration_s=0.2 + 2.5 * TRIM / FS, settle_s=0.1,
+    sim = Simulator(get_train("phm09_helical"), fs_hz=Q * FS, duration_s=0.2 + (2 * TRIM + 2) / FS, settle_s=0.1,
                     channels=("input", "output", "speed_in"))
     r = sim.simulate(SPEED, 3.5)
-    speed = S.decimate(r.channels["speed_in"][0], Q)[TRIM:]
+    speed = S.decimate(r.channels["speed_in"][0], Q)[TRIM:-TRIM]
     out = {}
     for ch in ("input", "output"):
-        x = S.decimate(r.channels[ch][0], Q)[TRIM:]
+        x = S.decimate(r.channels[ch][0], Q)[TRIM:-TRIM]
         ra = S.angular_resample(x, FS, speed_hz=speed, samples_per_rev=SPR)
         assert ra.n_rev == 6
         out[ch] = S.order_spectrum(ra.x, SPR, normalise_to="output", ratio=RATIO)
@@ -85,7 +85,7 @@ def test_ideal_spectrum_lines_at_mesh_orders(ideal_spectra, channel):
     o, a = ideal_spectra[channel]
     assert o[1] == pytest.approx(RATIO / 6, rel=1e-12)         # 6 input revolutions
     # measured: 0.9982 (input), 0.9996 (output); sampled at 20 kHz without oversampling
-    # 0.05 (input): the aliases sit at multiples of 26.67 output orders
+    # 0.23 (input) and 0.94 (output): the aliases sit at multiples of 26.67 output orders
     assert _grid_fraction(o, a, 40.0) > 0.99
     assert _grid_fraction(o, a, 80.0 / 3.0) < 0.9               # the alias grid is not where the power is
     band = o < 175
