@@ -15,8 +15,8 @@ from gearjax.cli.app import main
 from gearjax.dynamics.ode import OdeModel
 from gearjax.signals import angular_resample, order_spectrum, tach_edges
 
-RUNUP_FS = 50_000.0          # the acceleration holds content far above the mesh order: sampled
-RUNUP_SETTLE, RUNUP_T = 0.2, 1.0   # slower, its aliases sweep through the order band during a ramp
+RUNUP_FS = 100_000.0         # point samples of the acceleration: its content above 25 kHz must not
+RUNUP_SETTLE, RUNUP_T = 0.2, 1.0   # alias, for in a ramp the aliases sweep through the order band
 
 
 @pytest.fixture(scope="module")
@@ -37,15 +37,16 @@ def _line_fraction(x, tach, order, window="rect"):
 
 
 def test_runup_order_tracked_with_the_simulated_tach(runup):
-    """MUST SHOW. Run-up 10 -> 40 rps (khk, 20 pinion teeth: the mesh sweeps 200 -> 800 Hz).
-    The signal is resampled to uniform input-shaft angle with the simulated tach channel
-    (`angular_resample`, 1 pulse/rev, 256 samples/rev), and its order spectrum (rectangular
-    window over the 24 whole revolutions: 1/24-order bins) taken. Line fraction :=
-    sum of |A(o)|^2 over |o - 20| <= 0.5 divided by the sum over |o - 20| <= 5 orders.
-    The mesh force: >= 95 % (measured 0.970; 1.000 with a Hann window). The vertical
-    acceleration also carries the fixed-frequency resonances, which a run-up spreads over
-    orders: 0.878 measured, asserted >= 0.8. Resampled with the mean speed instead of the
-    tach, the line smears (< 10 %)."""
+    """MUST SHOW. Run-up 10 -> 40 rps (khk, ideal profile, 10 N m, 20 pinion teeth: the mesh
+    sweeps 200 -> 800 Hz), settled 0.2 s at 10 rps, 1 s ramp sampled at 100 kHz. The signal
+    is resampled to uniform input-shaft angle with the simulated tach channel
+    (`angular_resample`, 1 pulse/rev, 256 samples/rev), and its order spectrum
+    (`order_spectrum`, rectangular window over the 24 whole revolutions: 1/24-order bins)
+    taken. Line fraction := sum of |A(o)|^2 over |o - 20| <= 0.5 divided by the sum over
+    |o - 20| <= 5 orders. Measured: vertical acceleration 0.975, mesh force 0.970 (1.000
+    with a Hann window); both asserted >= 0.95. Resampled with the mean speed instead of the
+    tach, the line smears (0.067, asserted < 0.1). (Sampled at 50 kHz the vertical gives
+    0.878, at 10 kHz 0.10: aliased high-frequency content, docs/speed.md.)"""
     sim, prof, res = runup
     tach = res.channels["tach"][0]
     f_force, n_rev = _line_fraction(res.channels["mesh_force_0"][0], tach, 20)
@@ -57,8 +58,7 @@ def test_runup_order_tracked_with_the_simulated_tach(runup):
     print(f"\nrun-up 10->40 rps, khk, {n_rev} rev: mesh-order line fraction (+-0.5 of +-5 orders): mesh force "
           f"{f_force:.4f} (Hann {f_hann:.4f}), vertical {f_vert:.4f}; mean-speed resampling {f_const:.4f}")
     assert n_rev == 24
-    assert f_force >= 0.95 and f_hann >= 0.95
-    assert f_vert >= 0.8
+    assert f_vert >= 0.95 and f_force >= 0.95 and f_hann >= 0.95
     assert f_const < 0.1
 
 
