@@ -171,7 +171,9 @@ def decimate(x, q: int, *, axis: int = -1) -> np.ndarray:
     20 q + 1 taps, cut-off at the new Nyquist frequency, delay compensated; the ends
     are padded by linear extrapolation; the first and last ~40 output samples, four
     filter half-lengths, carry the filter's edge effect: discard them). Content within ~10 % below the new Nyquist frequency is
-    partly attenuated; use the band well below it. Oppenheim & Schafer, Discrete-Time
+    partly attenuated; use the band well below it. Zero-phase, for analysis; the model of
+    an acquisition front end (causal Butterworth, then decimation) is
+    `gearjax.chain.MeasurementChain(decimate=q)`. Oppenheim & Schafer, Discrete-Time
     Signal Processing (3rd ed., 2010), s. 4.6.
     """
     a = np.asarray(x, dtype=np.float64)
