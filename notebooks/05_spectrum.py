@@ -113,8 +113,11 @@ save(fig, "fig16_khk_spectrum")
 plt.show()
 
 # %% [markdown]
-# The mesh harmonics (blue) at 40, 80, 120 stand out; with DIN7 errors the tooth-to-tooth
-# variation (repeating over the hunting period, one output revolution) gives sidebands at
+# The mesh harmonics (blue) at 80 and 120 stand out; the fundamental (40) is weak, because
+# the overlap ratio eps_beta = 1.17 nearly cancels the GMS fundamental (sampled at 20 kHz
+# without anti-aliasing its line was 40x larger, almost all alias: 600 k Hz folds onto the
+# 200 Hz grid, which holds 600 Hz). With DIN7 errors the tooth-to-tooth variation
+# (repeating over the hunting period, one output revolution) gives sidebands at
 # output-shaft orders (orange) and input-shaft orders (gray, spacing 2). An ideal profile
 # would give the mesh harmonics only.
 #
