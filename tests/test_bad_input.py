@@ -35,6 +35,14 @@ CLI_CASES = [
     (["simulate", "--grade", "0", "--source", "nonsense"], "source"),
     (["simulate", "--preset", "nope"], "preset"),
     (["simulate", "--load-label", "High"], "--load-label"),
+    (["simulate", "--speed-profile", "ramp:10:2000"], "end_rps"),
+    (["simulate", "--speed-profile", "ramp:10:40", "--fs", "4000"], "fs_hz"),
+    (["simulate", "--speed-profile", "warp:9"], "--speed-profile"),
+    (["simulate", "--speed-fluct-pct", "30"], "--speed-fluct-pct"),
+    (["simulate", "--load-fluct-pct", "150", "--load-fluct-hz", "5"], "--load-fluct-pct"),
+    (["simulate", "--load-fluct-hz", "5"], "--load-fluct-pct"),
+    (["simulate", "--channels", "vertical,tacho"], "channels"),
+    (["simulate", "--tach-ppr", "0"], "--tach-ppr"),
     (["simulate", "--params", "{file}", "--grade", "7"], "--grade"),
     (["simulate", "--params", "{file}", "--zeta", "0.1"], "--zeta"),
     (["simulate", "--params", "{file}", "--duration-s", "1"], "--duration-s"),
@@ -129,6 +137,7 @@ API_CASES = [
     (lambda: GMSOptions(n_table=2), "n_table"),
     (lambda: profile_tolerances(7, 3.0, 54.0, "iso1328-2013", helix_angle_deg=50.0), "helix_angle_deg"),
     (lambda: get_train("khk", stage=3), "stage"),
+    (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=0.1, tach_pulses_per_rev=0), "tach_pulses_per_rev"),
 ]
 
 
