@@ -95,3 +95,19 @@ def test_ideal_spectrum_lines_at_mesh_orders(ideal_spectra, channel):
     # stage 2 (40 output orders) shows at an odd multiple of 40, which stage 1 (80 k) cannot make
     odd = max(a[np.argmin(np.abs(o - k))] for k in (40.0, 120.0, 200.0))
     assert odd > 0.1 * a[(o > 1) & (o < 250)].max()
+
+
+def test_decimate_passes_the_band_and_stops_aliases():
+    fs = Q * FS
+    t = np.arange(32000) / fs
+    for f, expect, tol in ((1000.0, 1.0, 5e-3), (8000.0, 1.0, 5e-3)):      # measured 1.0013, 1.0020
+        y = S.decimate(np.sin(2 * np.pi * f * t), Q)[TRIM:-TRIM]
+        assert np.std(y) * np.sqrt(2) == pytest.approx(expect, abs=tol)
+    # 15 kHz would alias to 5 kHz at full amplitude with every 8th sample; measured 3.4e-4
+    y = S.decimate(np.sin(2 * np.pi * 15000.0 * t), Q)[TRIM:-TRIM]
+    assert np.std(y) * np.sqrt(2) < 1e-3
+    assert np.std(np.sin(2 * np.pi * 15000.0 * t)[::Q]) * np.sqrt(2) == pytest.approx(1.0, abs=1e-3)
+    with pytest.raises(ValueError, match="integer"):
+        S.decimate(np.ones(100), 2.0)
+    with pytest.raises(ValueError, match="fewer than"):
+        S.decimate(np.ones(3), 2)
