@@ -194,23 +194,44 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # %% [markdown]
 # ### Verdict (full-size run, recorded in `docs/notebooks.md`)
 #
-# 1. **Speed: confirmed.** From 15 to 100 rps the RMS grows x15–x63 (ideal) and x22–x91
-#    (DIN7) depending on the load, and it increases at every speed step (one DIN7 exception
-#    out of 35, within the draw scatter). The growth is not uniform: the local exponent `p`
-#    of `RMS ~ speed^p` is about 1.7–1.9 from 15 to 45 rps, jumps to about 4 from 45 to
-#    60 rps, then falls below 1 (ideal) from 60 to 100 rps. The jump is where the second
-#    mesh harmonic (2.4 kHz at 60 rps) reaches the 2.23–2.30 kHz group of bearing modes and
-#    the third (3.6 kHz) the 3.84 kHz mode: resonance-driven, as the paper says. The paper's
-#    largest jump is 60 -> 80 rps, ours 45 -> 60 rps (for DIN7 60 -> 80 is also large,
-#    x2.2): the location depends on the rig's natural frequencies, which are those of the
-#    group's spur rig here, not of the KHK rig (not published).
-# 2. **Load, ideal profile: confirmed ("moderate").** Over a 70-fold load range (5–350 N m)
-#    the ideal RMS grows x2.8 (100 rps) to x11.6 (15 rps); the log-log slope is 0.24–0.59,
-#    far below proportionality. A load-independent part (the GMS variation acting on the
-#    dynamic, speed-driven mesh deflection) dominates at high speed, the load-proportional
-#    part (GMS variation times the static deflection) at low speed.
-# 3. **DIN7 masks the load effect at low loads: confirmed.** From 5 to 25 N m the DIN7 RMS
-#    changes by x1.01–x1.12 while the ideal one changes by x1.09–x1.61; at 5 N m the DIN7
-#    level is 1.5–3.4 times the ideal one, at 350 N m only 0.94–1.43 times (the
-#    load-proportional part catches up with the error-driven part). The DIN7 log-log slope
-#    is 0.03–0.36, lowest at high speed.
+# `khk` damps the deformation rates only (`RigConfig.damping_frame = "elastic"`, the
+# default for every preset but `bgu_spur_17_38`); the earlier verdict was measured with
+# modal damping of the absolute velocities (the group's model's convention, a viscous drag
+# on the rotation that acts like an extra, speed-proportional load). Both, full size, from
+# `python scripts/operating_conditions.py --frames elastic,absolute` (the study of this
+# notebook, same keys; 106 s and 91 s on 2 shared cores). The "absolute" column reproduces
+# the old verdict's numbers (ideal: identically; DIN7 within a few %: the profile-error
+# code has changed since).
+#
+# | | elastic (now) | absolute (old verdict) |
+# |---|---|---|
+# | RMS(100 rps) / RMS(15 rps), ideal | x10.6–x10.8 | x15.0–x62.7 (old: x15–x63) |
+# | same, DIN7 | x19.6–x82.4 | x21.3–x87.3 (old: x22–x91) |
+# | speed steps with an increase, ideal / DIN7 | 80 % / 97 % | 100 % / 97 % |
+# | local exponent p, 15→30→45→60→80→100 rps, ideal | 1.3, 1.3, 3.4, 0.1, −0.3 | 1.7, 1.9, 4.1, 0.8, 0.4 |
+# | same, DIN7 | 1.6, 1.9, 3.5, 3.8, 0.9 | 1.8, 1.9, 3.9, 2.7, 0.9 |
+# | RMS(350 N m) / RMS(5 N m), ideal | x69.9–x70.8 | x2.8–x11.6 |
+# | log-log slope RMS vs load, ideal | 1.00 | 0.24–0.59 |
+# | same, DIN7 | 0.00–0.33 | 0.03–0.35 |
+# | 5 → 25 N m, ideal / DIN7 | x4.99–x5.04 / x1.01–x1.10 | x1.09–x1.61 / x1.01–x1.14 (old: x1.01–x1.12) |
+# | DIN7 / ideal at 5 N m; at 350 N m | 16–124; 0.97–1.77 | 1.5–3.4; 0.97–1.43 (old: 0.94–1.43) |
+#
+# 1. **Speed: confirmed.** From 15 to 100 rps the RMS grows x10.6–x10.8 (ideal) and
+#    x20–x82 (DIN7). The growth is resonance-driven: the local exponent `p` of
+#    `RMS ~ speed^p` is about 1.3 up to 45 rps and jumps to 3.4–3.5 from 45 to 60 rps,
+#    where the second mesh harmonic (2.4 kHz at 60 rps) reaches the 2.23–2.30 kHz group of
+#    bearing modes and the third (3.6 kHz) the 3.84 kHz mode. For DIN7 the 60 -> 80 rps
+#    step is now as steep (p = 3.8), the paper's largest jump; the ideal RMS then levels
+#    off (p = 0.1, then −0.3: the one decreasing step). With the absolute damping the drag
+#    grew with speed and made every step an increase.
+# 2. **Load, ideal profile: not "moderate" without the drag.** The ideal RMS is now
+#    proportional to the load (log-log slope 1.00 at every speed: x70 over the 70-fold
+#    range): the only excitation of ideal gears is the GMS variation acting on the static
+#    deflection, which the load sets. The paper's moderate growth (reproduced with the
+#    absolute damping, slope 0.24–0.59) comes from the load-independent mesh force of the
+#    damping's drag on the rotation (at 15 rps it is most of the 5 N m ideal RMS: 0.196 g
+#    absolute vs 0.030 g elastic), i.e. from the damping convention of the group's model.
+# 3. **DIN7 masks the load effect at low loads: confirmed, more strongly.** From 5 to
+#    25 N m the DIN7 RMS changes by x1.01–x1.10 while the ideal one grows x5; at 5 N m the
+#    DIN7 level is 16–124 times the ideal one, at 350 N m 0.97–1.77 times. The DIN7 log-log
+#    slope is 0.00–0.33, lowest at high speed.
