@@ -208,11 +208,12 @@ def _chain_fn(chain, fs):
 
 
 def apply_chain(spec: DatasetSpec, out: np.ndarray, lab: dict) -> np.ndarray:
-    """The measurement chain on the acceleration channels of every finite sample (in place)."""
+    """The measurement chain on the acceleration channels of every finite sample (a copy)."""
     from ..chain import ChainParams, noise_keys
 
     if not any(getattr(spec, k) is not None for k in CHAIN_KEYS):
         return out
+    out = np.array(out, np.float64)
     chain = _chain(spec)
     meas = [c for c, n in enumerate(spec.channels) if not n.startswith(("speed_", "mesh_force_", "dte_"))]
     if not meas:
