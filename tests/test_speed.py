@@ -24,7 +24,7 @@ def runup():
     """khk, ideal profile, 10 N m: settled at 10 rps for 0.2 s, then a linear run-up to
     40 rps over the 1 s kept record."""
     sim = Simulator(get_train("khk"), fs_hz=RUNUP_FS, duration_s=RUNUP_T, settle_s=RUNUP_SETTLE,
-                    channels=("mesh_force_0", "vertical", "speed_in", "tach"))
+                    channels=("mesh_force_0", "vertical", "speed_in", "tach", "tach_out"))
     prof = RampSpeed(10.0, 40.0, sim.settle_s, sim.settle_s + RUNUP_T)
     return sim, prof, sim.simulate(prof, 10.0)
 
@@ -65,13 +65,18 @@ def test_runup_order_tracked_with_the_simulated_tach(runup):
 def test_tach_edges_and_speed_follow_the_profile(runup):
     """The tach's rising edges are the pinion's whole revolutions: the speeds between them
     (`TableSpeed.from_tach`) equal the ramp's at the interval midpoints (exact for a linear
-    ramp) within 2e-4; the mean speed_in channel over 0.1 s windows equals the ramp's
-    within 2e-4 (the pinion lags the motor only by the shaft's twist)."""
+    ramp) within 2e-4, the output tach's half of it within 5e-4; the mean speed_in channel
+    over 0.1 s windows equals the ramp's within 2e-4 (the pinion lags the motor only by the
+    shaft's twist)."""
     sim, prof, res = runup
     table = TableSpeed.from_tach(res.channels["tach"][0], sim.fs_hz, 1, t0_s=float(res.t[0]))
     t_mid, n_tach = np.asarray(table.t_s), np.asarray(table.rps)
     assert len(t_mid) == 24
     np.testing.assert_allclose(n_tach, np.asarray(prof.speed_rps(jnp.asarray(t_mid))), rtol=2e-4)
+    out = TableSpeed.from_tach(res.channels["tach_out"][0], sim.fs_hz, 1, t0_s=float(res.t[0]))
+    ratio = 20 / 40                                        # khk: output turns at z_p / z_g
+    assert len(np.asarray(out.t_s)) in (11, 12)
+    np.testing.assert_allclose(np.asarray(out.rps), ratio * np.asarray(prof.speed_rps(out.t_s)), rtol=5e-4)
     sp = res.channels["speed_in"][0].reshape(10, -1)
     tw = res.t.reshape(10, -1)
     expected = np.asarray(prof.speed_rps(jnp.asarray(tw))).mean(1)
