@@ -301,7 +301,8 @@ class _ProfileOptions:
             raise ValueError("--speed-rps and --speed-profile are exclusive: give one")
         self.speed = 40.0 if speed_rps is None else speed_rps
         self.spec, self.fluct, self.fluct_bw, self.seed, self.duration = spec, fluct_pct, fluct_bw, seed, duration_s
-        self.load, self.load_pct, self.load_order, self.load_hz, self.load_bw = load, load_pct, load_order, load_hz, load_bw
+        self.load, self.load_pct, self.load_order = load, load_pct, load_order
+        self.load_hz, self.load_bw = load_hz, load_bw
         if (load_order is not None or load_hz is not None) and load_pct is None:
             raise ValueError("--load-fluct-order / --load-fluct-hz need --load-fluct-pct")
         if load_order is not None and load_hz is not None:
