@@ -1,6 +1,9 @@
 """Machine-learning datasets: spec -> chunked runner -> Zarr store -> reader.
 
 - `spec`: `DatasetSpec`, `load_spec` (the TOML grid, validated);
+- `axes`: random axes (distributions drawn per sample from (seed, index, key));
+- `fault_axis`: the faults axis (fault specs with fixed or random sizes, labels, GMS tables);
+- `lanes`: per-sample inputs of a block (grade, fault GMS, zeta, modulation, chain);
 - `store`: the Zarr v3 layout, creation, markers with checksums, lock, status;
 - `runner`: `generate` (chunks in this process or on Dask, resume), `verify`;
 - `reader`: `open_dataset`, `iter_batches`.
