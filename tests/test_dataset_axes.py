@@ -251,6 +251,42 @@ def test_cli_bad_fault_spec_one_line_exit_2(tmp_path, capsys):
     assert not out.exists()
 
 
+GEO_SPEC = AXES_SPEC.split("faults")[0].replace('grades = {dist = "choice", values = [0, 6]}', "grades = [6]") + \
+    'face_width_mm = [15.0, 20.0]\nteeth_gear = [40]\ndraws = 2\nduration_s = 0.02\nsettle_s = 0.01\nfs_hz = 16000.0\n' \
+    'channels = ["vertical"]\nseed = 1\n[advanced]\nvmap_width = 2\n'
+
+
+def test_geometry_grid_groups_and_equals_its_own_simulator():
+    """A geometry grid (issue 15 item 3, grid values only): one group per geometry, labels,
+    and a group's samples equal, bit for bit, the modal solver of a Simulator built on
+    `get_train(preset, **geometry)` for the same draws."""
+    import gearjax.datasets as D
+    from gearjax.dynamics.modal import ModalSolver
+    from gearjax.dynamics.simulate import Simulator
+    from gearjax.mesh.deviations import ProfileErrorSpec
+    from gearjax.presets import get_train
+    from gearjax.random import draw_keys
+
+    spec = D.DatasetSpec.from_toml(GEO_SPEC)
+    assert spec.grid_names[:4] == ("presets", "teeth_gear", "face_width_mm", "grades") and spec.group_size == 2
+    lab = spec.labels()
+    np.testing.assert_array_equal(lab["face_width_mm"], [15.0, 15.0, 20.0, 20.0])
+    assert lab["teeth_gear"].dtype == np.int64 and spec.geometry_of(3) == {"teeth_gear": 40, "face_width_mm": 20.0}
+    y, valid = D.simulate_samples(spec, [0, 1])
+    sim = Simulator(get_train("khk", face_width_mm=15.0, teeth_gear=40), fs_hz=16000.0, duration_s=0.02,
+                    settle_s=0.01, channels=["vertical"])
+    exc = sim.draw_excitations(draw_keys(1, [0, 1]), ProfileErrorSpec(grade=6))
+    ref = np.asarray(ModalSolver(sim, max_speed_rps=100.0).run_batch(lab["speed_rps"][:2], lab["load_nm"][:2], exc))
+    assert valid.all() and np.array_equal(y, ref)
+    for line, match in (('face_width_mm = {dist = "choice", values = [15.0, 20.0]}', r"face_width_mm: a geometry axis "
+                         r"takes grid values only"),
+                        ("helix_angle_deg = [50.0]", r"helix_angle_deg\[0\] = 50\.0 is outside its valid range"),
+                        ("teeth_pinion = [2]", r"teeth_pinion\[0\] = 2 is outside its valid range"),
+                        ("module_mm = [0.0]", r"module_mm\[0\] = 0\.0 is outside its valid range")):
+        with pytest.raises(ValueError, match=match):
+            D.DatasetSpec.from_toml(GEO_SPEC.replace("face_width_mm = [15.0, 20.0]", line))
+
+
 def test_optional_axes_store_reproducible_chunk_invariant_and_labelled(tmp_path):
     """Two runs with the same seed give identical stores (signals, flags, every label);
     another chunking does not change a bit; xarray.open_zarr gives the labels; the faulty

@@ -145,11 +145,14 @@ def _entry_from_table(i: int, v: dict) -> FaultEntry:
     return FaultEntry(index=i, kind=kind, fixed=tuple(sorted(fixed, key=order)), random=tuple(sorted(random, key=order)))
 
 
-def parse_faults(value, presets) -> tuple:
+def parse_faults(value, presets, trains=None) -> tuple:
     """The faults axis: a tuple of `FaultEntry`, each corner checked against the first
-    stage of every preset (ValueError naming faults[i] and the field)."""
+    stage of every preset (or of every (label, train) of `trains`: the spec's geometries)
+    (ValueError naming faults[i] and the field)."""
     from ..mesh.faults import check_faults
     from ..presets import get_train
+
+    trains = [(f"preset {p}", get_train(p)) for p in presets] if trains is None else list(trains)
 
     if isinstance(value, tuple) and value and all(isinstance(e, FaultEntry) for e in value):
         value = [e.to_plain() for e in value]
@@ -176,15 +179,15 @@ def parse_faults(value, presets) -> tuple:
             corners = e.corners()
         except ValueError as err:
             raise _prefixed(name, err) from None
-        for p in presets:
-            geo = get_train(p).stages[0].geometry
+        for where, train in trains:
+            geo = train.stages[0].geometry
             if geo.crowning_um > 0:
-                raise ValueError(f"{name}: faults on a crowned stage are not supported (preset {p})")
+                raise ValueError(f"{name}: faults on a crowned stage are not supported ({where})")
             for f in corners:
                 try:
                     check_faults(geo, [f])
                 except ValueError as err:
-                    raise ValueError(f"{_prefixed(name, err)} (preset {p})") from None
+                    raise ValueError(f"{_prefixed(name, err)} ({where})") from None
     return tuple(out)
 
 

@@ -41,7 +41,7 @@ def uses_lanes(spec: DatasetSpec) -> bool:
     """Whether the spec has any optional axis (else the runner's original path runs)."""
     from .axes import RandomAxis
 
-    return (spec.faults is not None or isinstance(spec.grades, RandomAxis)
+    return (spec.faults is not None or isinstance(spec.grades, RandomAxis) or bool(spec.geometry_keys)
             or any(getattr(spec, k) is not None for k in EXTRA_AXES if k not in CHAIN_KEYS))
 
 
@@ -238,13 +238,14 @@ def check_fault_gms(spec: DatasetSpec) -> None:
     """Refuse (ValueError naming faults[i]) a fault whose GMS, at some corner of its random
     sizes, falls below 5 % of its mean: the modal solver's phase linearisation fails
     there (`ModalSolver`'s own check); such faults need solver = 'etdrk4'."""
-    from ..presets import get_train
+    from .spec import GEOMETRY_AXES, _train, _where, geometries
 
     if spec.faults is None or spec.solver != "modal":
         return
     W = spec.vmap_width
-    for p in spec.presets:
-        st = get_train(p).stages[0]
+    for p, geo in ((p, g) for p in spec.presets for g in geometries({k: getattr(spec, k) for k in GEOMETRY_AXES})):
+        st = _train(p, geo).stages[0]
+        p = _where(p, geo)[len("preset "):]
         for e in spec.faults:
             if e.healthy:
                 continue

@@ -51,31 +51,33 @@ _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/
 _SIMS: dict = {}
 
 
-def _simulator(spec: DatasetSpec, preset: str, fault=None):
-    """Simulator for (preset, fs, duration, settle, channels[, a fixed fault]), cached per
-    process (a fault only for the etdrk4 solver: the modal one takes per-draw GMS tables)."""
+def _simulator(spec: DatasetSpec, preset: str, fault=None, geometry: Optional[dict] = None):
+    """Simulator for (preset, fs, duration, settle, channels[, a fault][, geometry
+    overrides of the first stage]), cached per process."""
     from ..dynamics.simulate import Simulator
-    from ..presets import get_train
+    from .spec import _train
 
-    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels) + ((fault,) if fault else ())
+    geo = tuple(sorted((geometry or {}).items()))
+    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels) + ((fault,) if fault else ()) \
+        + ((geo,) if geo else ())
     if key not in _SIMS:
-        _SIMS[key] = Simulator(get_train(preset), fs_hz=spec.fs_hz, duration_s=spec.duration_s,
+        _SIMS[key] = Simulator(_train(preset, dict(geo)), fs_hz=spec.fs_hz, duration_s=spec.duration_s,
                                settle_s=spec.settle_s, channels=spec.channels,
                                faults=None if fault is None else [fault])
     return _SIMS[key]
 
 
-def _solver(spec: DatasetSpec, preset: str, obj: bool = False, fault=None):
+def _solver(spec: DatasetSpec, preset: str, obj: bool = False, fault=None, geometry: Optional[dict] = None):
     """run_batch(speeds, loads, excitations) of the spec's solver, cached per process: the
     modal solver (its event bound set by the spec's fastest speed) or the Simulator's.
-    obj: the ModalSolver itself (None for etdrk4); fault: that of the Simulator."""
-    sim = _simulator(spec, preset, fault)
+    obj: the ModalSolver itself (None for etdrk4); fault, geometry: those of the Simulator."""
+    sim = _simulator(spec, preset, fault, geometry)
     if spec.solver == "etdrk4":
         return None if obj else sim.run_batch
     from ..dynamics.modal import ModalSolver
 
     key = ("modal", preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels, spec.precision,
-           max(spec.speeds_rps)) + ((fault,) if fault else ())
+           max(spec.speeds_rps)) + ((fault,) if fault else ()) + (tuple(sorted(geometry.items())) if geometry else ())
     if key not in _SIMS:
         _SIMS[key] = ModalSolver(sim, dtype=spec.precision, max_speed_rps=max(100.0, max(spec.speeds_rps)))
     return _SIMS[key] if obj else _SIMS[key].run_batch
@@ -120,7 +122,8 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
         # a faulted group: the Simulator of the fault (its nominal sizes: mid-range), as
         # `Simulator(faults=...)`; random sizes enter as per-draw GMS tables (`lanes`)
         fault = entry.fault() if entry is not None and not entry.healthy else None
-        sim, solver = _simulator(spec, preset, fault), _solver(spec, preset, obj=True, fault=fault)
+        geo = spec.geometry_of(int(idx[0]))
+        sim, solver = _simulator(spec, preset, fault, geo), _solver(spec, preset, obj=True, fault=fault, geometry=geo)
     else:
         sim, run = _simulator(spec, preset), _solver(spec, preset)
         pspec = ProfileErrorSpec(grade=int(lab["grade"][0]), source=spec.source)
@@ -197,7 +200,9 @@ def run_chunk(store: str, spec_json: str, k: int, a: int, b: int) -> dict:
     spec = DatasetSpec.from_dict(json.loads(spec_json))
     segs = _segments(spec, a, b)
     for s, _ in segs:
-        _simulator(spec, spec.labels([s])["preset"][0])
+        lab = spec.labels([s])
+        e = spec.faults[int(lab["fault"][0])] if spec.faults is not None else None
+        _simulator(spec, lab["preset"][0], None if e is None or e.healthy else e.fault(), spec.geometry_of(s))
     t1 = time.perf_counter()
     with _CompileClock() as clock:
         parts = [simulate_samples(spec, range(s, e)) for s, e in segs]

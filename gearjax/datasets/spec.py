@@ -25,8 +25,10 @@ damping ratio), the modulation `ecc_pinion_um`, `ecc_gear_um` [um], `ecc_phase_p
 `ecc_phase_gear_deg` [deg] (`Eccentricity`), `pitch_grade` (ISO 1328-1:2013 class) or
 `f_pt_um` [um] (`PitchErrorSpec`), and the measurement chain `snr_db` [dB],
 `path_resonance_hz` [Hz], `path_zeta`, `path_gain` (`MeasurementChain`, one resonance,
-applied after the simulation). A sample's random value is drawn from (seed, g, the key)
-(fault sizes: "faults[i].<field>").
+applied after the simulation); geometry grids `module_mm`, `teeth_pinion`, `teeth_gear`,
+`helix_angle_deg`, `face_width_mm` (first stage; group-level axes right after `presets`,
+one assembly each; grid values only). A sample's random value is drawn from
+(seed, g, the key) (fault sizes: "faults[i].<field>").
 
 Every value is checked with `gearjax._checks` when the spec is built, and unknown keys
 are errors naming the key (TOML: https://toml.io/en/v1.0.0). No Simulator is built:
@@ -59,12 +61,19 @@ EXTRA_AXES = {"zeta": (0.0, 0.999, False, ""),
               "pitch_grade": (1, 11, False, ""), "f_pt_um": (0.0, 1000.0, False, "um"),
               "snr_db": (-40.0, 200.0, False, "dB"), "path_resonance_hz": (0.0, 1e7, True, "Hz"),
               "path_zeta": (0.0, 10.0, True, ""), "path_gain": (-1e6, 1e6, False, "")}
+#: geometry axes (grid values only: each geometry is its own assembly), overriding the
+#: first stage of every preset (`presets.get_train(name, **overrides)`): key -> (lo, hi, lo_open, integer,
+#: unit); `GearPairConfig` checks the rest (e.g. undercut, contact ratio)
+GEOMETRY_AXES = {"module_mm": (0.0, 100.0, True, False, "mm"), "teeth_pinion": (3, 100_000, False, True, ""),
+                 "teeth_gear": (3, 100_000, False, True, ""), "helix_angle_deg": (0.0, 45.0, False, False, "deg"),
+                 "face_width_mm": (0.0, 2000.0, True, False, "mm")}
 MODULATION_KEYS = ("ecc_pinion_um", "ecc_gear_um", "ecc_phase_pinion_deg", "ecc_phase_gear_deg", "pitch_grade",
                    "f_pt_um")
 CHAIN_KEYS = ("snr_db", "path_resonance_hz", "path_zeta", "path_gain")
 TOP_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "settle_s",
-            "fs_hz", "channels", "seed", "source", "solver", "precision", "faults") + tuple(EXTRA_AXES)
-OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES)      # omitted from to_dict when absent (None)
+            "fs_hz", "channels", "seed", "source", "solver", "precision", "faults") + tuple(EXTRA_AXES) \
+    + tuple(GEOMETRY_AXES)
+OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES) + tuple(GEOMETRY_AXES)   # omitted from to_dict when absent (None)
 #: solvers of a dataset: "modal" (`gearjax.dynamics.modal.ModalSolver`, the fast batched
 #: path, default) or "etdrk4" (`Simulator.run_batch`, dense ETDRK4 at the Simulator's step)
 SOLVERS = ("modal", "etdrk4")
@@ -103,6 +112,9 @@ class DatasetSpec:
     acceleration channels after the simulation, noise keys `noise_keys(seed, [g])` with
     the channel index folded in). Each is stored as a per-sample label of the same name
     (faults: fault, fault_type, fault_wheel, fault_tooth, fault_<size>).
+    Geometry (grid values only, each a group with its own Simulator and solver):
+    module_mm, teeth_pinion, teeth_gear, helix_angle_deg, face_width_mm override the
+    first stage of every preset (`gearjax.presets.get_train(name, **overrides)`).
     """
 
     presets: tuple
@@ -133,6 +145,11 @@ class DatasetSpec:
     path_resonance_hz: Optional[tuple] = None
     path_zeta: Optional[tuple] = None
     path_gain: Optional[tuple] = None
+    module_mm: Optional[tuple] = None
+    teeth_pinion: Optional[tuple] = None
+    teeth_gear: Optional[tuple] = None
+    helix_angle_deg: Optional[tuple] = None
+    face_width_mm: Optional[tuple] = None
 
     def __post_init__(self):
         for name, value in _validated(self).items():
@@ -194,8 +211,13 @@ class DatasetSpec:
         """The spec keys of the grid's axes, slowest first (then the draws): presets,
         grades, faults (if given), speeds_rps, loads_nm, then the optional axes given."""
         opt = tuple(k for k in EXTRA_AXES if getattr(self, k) is not None)
-        return ("presets", "grades") + (("faults",) if self.faults is not None else ()) + \
+        return ("presets",) + self.geometry_keys + ("grades",) + (("faults",) if self.faults is not None else ()) + \
             ("speeds_rps", "loads_nm") + opt
+
+    @property
+    def geometry_keys(self) -> tuple:
+        """The geometry axes the spec has (`GEOMETRY_AXES`)."""
+        return tuple(k for k in GEOMETRY_AXES if getattr(self, k) is not None)
 
     @property
     def grid_shape(self) -> tuple:
@@ -205,9 +227,14 @@ class DatasetSpec:
 
     @property
     def group_size(self) -> int:
-        """Samples per (preset, grade[, fault]) group (contiguous in the sample order)."""
-        k = 3 if self.faults is not None else 2
+        """Samples per (preset, geometry, grade[, fault]) group (contiguous in the sample order)."""
+        k = 2 + len(self.geometry_keys) + (self.faults is not None)
         return math.prod(self.grid_shape[k:])
+
+    def geometry_of(self, g: int) -> dict:
+        """The geometry overrides of sample g ({} without geometry axes)."""
+        lab = self.labels([g])
+        return {k: lab[k][0].item() for k in self.geometry_keys}
 
     @property
     def random_axes(self) -> tuple:
@@ -249,6 +276,8 @@ class DatasetSpec:
         for k in EXTRA_AXES:
             if getattr(self, k) is not None:
                 out[k] = axis(k).astype(np.int64) if k == "pitch_grade" else axis(k)
+        for k in self.geometry_keys:
+            out[k] = axis(k).astype(np.int64) if GEOMETRY_AXES[k][3] else axis(k)
         return out
 
 
@@ -305,9 +334,11 @@ def _validated(s: DatasetSpec) -> dict:
          "precision": _checks.choice("precision", s.precision, PRECISIONS),
          "vmap_width": _checks.integer("advanced.vmap_width", s.vmap_width, 1, 4096),
          "max_abs": _checks.number("advanced.max_abs", s.max_abs, 0.0, None, lo_open=True)}
-    v.update(_optional_axes(s, presets))
+    v.update(_geometry_axes(s, presets))
+    v.update(_optional_axes(s, presets, v))
     combos = math.prod(_n(x) for x in (presets, v["grades"], v["faults"], v["speeds_rps"], v["loads_nm"],
-                                       *(v[k] for k in EXTRA_AXES)) if x is not None)
+                                       *(v[k] for k in EXTRA_AXES), *(v[k] for k in GEOMETRY_AXES))
+                       if x is not None)
     v["draws"] = _checks.integer("draws", s.draws, 1, MAX_SAMPLES // combos,
                                  note=f"at most 2^32 samples: the draw keys fold in a 32-bit index; "
                                       f"{combos} combinations")
@@ -325,12 +356,54 @@ def _validated(s: DatasetSpec) -> dict:
     return v
 
 
-def _optional_axes(s: DatasetSpec, presets) -> dict:
+def _geometry_axes(s: DatasetSpec, presets) -> dict:
+    """The geometry grids (None where absent); every combination must give a valid first
+    stage of every preset (ValueError naming the key)."""
+    v = {}
+    for k, (lo, hi, lo_open, integer, unit) in GEOMETRY_AXES.items():
+        x = getattr(s, k)
+        if isinstance(x, (dict, RandomAxis)):
+            raise ValueError(f"{k}: a geometry axis takes grid values only (each geometry needs its own "
+                             f"assembly: GMS, system, modes); random geometry is not supported")
+        v[k] = None if x is None else _checks.number_list(k, x, lo, hi, lo_open=lo_open, unit=unit,
+                                                          integer_values=integer)
+    for p in presets:
+        for geo in geometries(v):
+            _train(p, geo)
+    return v
+
+
+def geometries(v) -> list:
+    """Every combination of the geometry grids in a dict of spec values ([{}] if none)."""
+    import itertools
+
+    keys = [k for k in GEOMETRY_AXES if v.get(k) is not None]
+    return [dict(zip(keys, c)) for c in itertools.product(*(v[k] for k in keys))]
+
+
+def _where(preset: str, geometry: dict) -> str:
+    return f"preset {preset}" + ("" if not geometry else " with " + ", ".join(f"{k} = {x:g}" for k, x in geometry.items()))
+
+
+def _train(preset: str, geometry: dict):
+    """The preset's train with the first stage's geometry overrides (ValueError naming them)."""
+    from ..presets import get_train
+
+    if not geometry:
+        return get_train(preset)
+    try:
+        return get_train(preset, **geometry)
+    except ValueError as e:
+        raise ValueError(f"{e} ({_where(preset, geometry)})") from None
+
+
+def _optional_axes(s: DatasetSpec, presets, geo: dict) -> dict:
     """The faults axis and the optional numeric axes (None where absent), with the checks
     that involve several keys."""
     from .fault_axis import parse_faults
 
-    v = {"faults": None if s.faults is None else parse_faults(s.faults, presets)}
+    trains = [(_where(p, g), _train(p, g)) for p in presets for g in geometries(geo)]
+    v = {"faults": None if s.faults is None else parse_faults(s.faults, presets, trains)}
     for k, (lo, hi, lo_open, unit) in EXTRA_AXES.items():
         x = getattr(s, k)
         if x is None:
@@ -395,10 +468,10 @@ def _check_physics(s: DatasetSpec) -> None:
     (`dynamics.simulate.check_operating_point`: twice the third mesh harmonic)."""
     from ..dynamics.simulate import _channel_rows, check_operating_point
     from ..mesh.modulation import PitchErrorSpec
-    from ..presets import get_train
 
-    for p in s.presets:
-        train = get_train(p)
+    for p, geometry in ((p, g) for p in s.presets for g in geometries({k: getattr(s, k) for k in GEOMETRY_AXES})):
+        train = _train(p, geometry)
+        p = _where(p, geometry)[len("preset "):]
         try:
             _channel_rows(train, s.channels)
         except ValueError as e:
