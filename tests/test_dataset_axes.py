@@ -334,3 +334,24 @@ def test_optional_axes_store_reproducible_chunk_invariant_and_labelled(tmp_path)
     assert spec.faults[1].fault().depth_um == 50.0
     assert P == 20 and np.max(np.abs(g[0] - ref.gms)) <= 1e-9 * np.max(ref.gms)
     assert np.max(np.abs(g[0] - g[1])) > 1e-6 * np.max(ref.gms)
+
+
+def test_fault_labels_equal_fault_label_of_each_drawn_fault():
+    """The vectorised fault labels equal `fault_label` of each sample's fault, built with
+    its drawn sizes (a crack of constant depth: depth_end_mm = the drawn depth_mm)."""
+    from gearjax.datasets.fault_axis import fault_labels, parse_faults, random_values
+    from gearjax.mesh.faults import fault_label
+
+    es = parse_faults(["healthy", "missing:wheel=gear,tooth=0",
+                       {"type": "crack", "wheel": "pinion", "tooth": 2, "depth_mm": {"dist": "uniform", "low": 0.5, "high": 1.0}},
+                       {"type": "spall", "wheel": "gear", "tooth": 0, "start": 0.2, "end": 0.8, "band_mm": [0.0, 2.0],
+                        "depth_um": {"dist": "uniform", "low": 20.0, "high": 80.0}}], ["khk"])
+    which, g = np.array([0, 1, 2, 2, 3, 3]), np.arange(6)
+    lab = fault_labels(es, which, 5, g)
+    for r in range(2, 6):
+        e = es[which[r]]
+        ref = fault_label(e.fault({k: v[0] for k, v in random_values(e, 5, g[[r]]).items()}))
+        for k, v in ref.items():
+            assert lab[{"type": "fault_type", "wheel": "fault_wheel", "tooth": "fault_tooth"}.get(k, f"fault_{k}")][r] == v
+    assert np.isnan(lab["fault_depth_um"][:4]).all() and lab["fault_type"][1] == "missing"
+    assert len(set(lab["fault_depth_mm"][2:4])) == 2

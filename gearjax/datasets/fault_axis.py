@@ -210,7 +210,9 @@ def random_values(entry: FaultEntry, seed: int, g) -> dict:
 def fault_labels(entries, which, seed: int, g) -> dict:
     """Labels of samples g whose faults-axis index is `which` (arrays (n,)): fault (index),
     fault_type ("healthy" or `fault_label`'s type), fault_wheel ("" if healthy),
-    fault_tooth (NaN if healthy), fault_<size> (NaN where the fault has no such size)."""
+    fault_tooth (NaN if healthy), fault_<size> (NaN where the fault has no such size).
+    Vectorised: a random size is its drawn value (every draw lies in the box whose corners
+    `parse_faults` validated), the others those of `fault_label` of the entry."""
     from ..mesh.faults import fault_label
 
     g = np.asarray(g, np.int64)
@@ -225,13 +227,16 @@ def fault_labels(entries, which, seed: int, g) -> dict:
         if e.healthy or rows.size == 0:
             continue
         vals = random_values(e, seed, g[rows])
-        fixed_lab = fault_label(e.fault()) if not e.random else None
-        for j, r in enumerate(rows):
-            lab = fixed_lab or fault_label(e.fault({k: v[j] for k, v in vals.items()}))
-            out["fault_type"][r], out["fault_wheel"][r], out["fault_tooth"][r] = lab["type"], lab["wheel"], lab["tooth"]
-            for k, v in lab.items():
-                if k not in ("type", "wheel", "tooth"):
-                    out[f"fault_{k}"][r] = v
+        nom = fault_label(e.fault())          # a draw's type, wheel, tooth are the entry's
+        out["fault_type"][rows], out["fault_wheel"][rows], out["fault_tooth"][rows] = nom["type"], nom["wheel"], nom["tooth"]
+        for k, v in nom.items():
+            if k in ("type", "wheel", "tooth"):
+                continue
+            if k in vals:
+                v = vals[k]
+            elif k == "depth_end_mm" and "depth_end_mm" not in dict(e.fixed) and "depth_mm" in vals:
+                v = vals["depth_mm"]          # a crack of constant depth (RootCrack.severity)
+            out[f"fault_{k}"][rows] = v
     return out
 
 
