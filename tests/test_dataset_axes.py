@@ -355,3 +355,37 @@ def test_fault_labels_equal_fault_label_of_each_drawn_fault():
             assert lab[{"type": "fault_type", "wheel": "fault_wheel", "tooth": "fault_tooth"}.get(k, f"fault_{k}")][r] == v
     assert np.isnan(lab["fault_depth_um"][:4]).all() and lab["fault_type"][1] == "missing"
     assert len(set(lab["fault_depth_mm"][2:4])) == 2
+
+
+@pytest.mark.parametrize("pitch", ['f_pt_um = {dist = "uniform", low = 1.0, high = 8.0}', "pitch_grade = [4, 7]"])
+def test_lane_modulation_equals_modulated_excitations(pitch):
+    """Per-lane eccentricity and pitch forces (a block's lanes) equal those of
+    `modulated_excitations` for each sample's own values and pitch key (f_pt_um: a 1 um
+    draw scaled, exact to rounding; pitch_grade: per-grade draws selected by lane)."""
+    import gearjax.datasets as D
+    from gearjax.datasets import lanes, runner
+    from gearjax.mesh.modulation import Eccentricity, PitchErrorSpec, modulated_excitations
+    from gearjax.random import draw_keys
+
+    text = AXES_SPEC.replace("ecc_gear_um", 'ecc_pinion_um = [12.0]\necc_gear_um').replace("[advanced]", pitch + "\n[advanced]")
+    spec = D.DatasetSpec.from_toml(text)
+    g = np.array([1, 2])                       # two pitch-grid positions: grades 4 and 7
+    L = spec.labels(g)
+    sim = runner._simulator(spec, "khk")
+    parts = lanes._modulation(spec, sim, L, draw_keys(spec.seed, g), "mesh")
+    tau = np.linspace(0.0, 40.0, 4001)
+    mine = sum(np.asarray(jax_vmap_force(p, tau)) for p in parts)
+    for i, gi in enumerate(g):
+        ecc = Eccentricity(12.0, float(L["ecc_gear_um"][i]), 0.0, float(L["ecc_phase_gear_deg"][i]))
+        ps = PitchErrorSpec(f_pt_um=float(L["f_pt_um"][i])) if "f_pt" in pitch else PitchErrorSpec(grade=int(L["pitch_grade"][i]))
+        ref = modulated_excitations(sim, 3, eccentricity=ecc, pitch=ps, seed=spec.seed)[0]
+        want = np.asarray(jax_vmap_force(ref, tau))[gi]
+        np.testing.assert_allclose(mine[i], want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+    if "grade" in pitch:
+        assert list(L["pitch_grade"]) == [4, 7]
+
+
+def jax_vmap_force(batched, tau):
+    import jax
+
+    return jax.vmap(lambda e: e.force(tau))(batched)
