@@ -17,6 +17,25 @@ SHARED = ROOT.parent / "shared"
 PHM09 = SHARED / "data" / "phm09-helical1"
 
 
+def _persistent_compilation_cache() -> None:
+    """JAX's on-disk compilation cache for the test processes: a program compiled again
+    after `jax.clear_caches()` (below, per module), or by another pytest-xdist worker, is
+    read back instead (measured: 11 % less CPU over test_dynamics/faults/modulation/
+    excitation). Keyed by the program, the compile options and the jax/jaxlib versions, so a
+    stale entry is never used; set JAX_COMPILATION_CACHE_DIR to put it elsewhere, or
+    GEARJAX_TEST_JAX_CACHE=0 to compile everything afresh."""
+    import jax
+
+    if os.environ.get("GEARJAX_TEST_JAX_CACHE", "1") == "0" or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    jax.config.update("jax_compilation_cache_dir", str(ROOT / ".pytest_cache" / "jax-compilation"))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_compilation_cache_max_size", 2**30)       # bytes: older entries evicted
+
+
+_persistent_compilation_cache()
+
+
 def pytest_sessionstart(session):
     if os.environ.get("CI", "").lower() == "true" and not PHM09.is_dir():
         raise pytest.UsageError(f"CI=true but the PHM09 data {PHM09} is absent (../shared is required in CI)")

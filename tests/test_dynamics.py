@@ -163,15 +163,15 @@ def test_fourth_order_on_time_varying_stiffness():
 
 def test_against_an_independent_integrator():
     """The default dynamics (mesh phase from the pinion state, khk with a DIN7 draw) from
-    the loaded static state over 4 ms (3.2 mesh periods, several engagements): ETDRK4 at
-    the default 10 us step against scipy's DOP853 (rtol 1e-10) on the same right-hand
-    side. The dynamic mesh deflection (mean removed) agrees within 0.1 % RMS (achieved
-    2.4e-4). 4 ms, not 20: at rtol 1e-10 DOP853 needs ~150 000 right-hand-side
-    evaluations per ms here (the kinks of the linearly interpolated GMS and excitation
-    tables force tiny steps), ~10 s per ms of test time."""
+    the loaded static state over 2.5 ms (2 mesh periods: two engagements and two
+    disengagements): ETDRK4 at the default 10 us step against scipy's DOP853 (rtol 1e-10)
+    on the same right-hand side. The dynamic mesh deflection (mean removed) agrees within
+    0.1 % RMS (achieved 2.4e-4 over 4 ms). 2.5 ms, not 20: at rtol 1e-10 DOP853 needs
+    ~150 000 right-hand-side evaluations per ms here (the kinks of the linearly
+    interpolated GMS and excitation tables force tiny steps), ~10 s per ms of test time."""
     from scipy.integrate import solve_ivp
 
-    sim = Simulator(get_train("khk"), fs_hz=50_000.0, duration_s=0.004, settle_s=0.0, channels=("dte_0",))
+    sim = Simulator(get_train("khk"), fs_hz=50_000.0, duration_s=0.0025, settle_s=0.0, channels=("dte_0",))
     exc = sim.draw_excitations(draw_keys(5, [0]), ProfileErrorSpec(grade=7))
     exc = tuple(jax.tree_util.tree_map(lambda v: v[0], e) for e in exc)
     model = OdeModel(system=sim.system, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=exc)
