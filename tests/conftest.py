@@ -30,7 +30,6 @@ def _persistent_compilation_cache() -> None:
         return
     jax.config.update("jax_compilation_cache_dir", str(ROOT / ".pytest_cache" / "jax-compilation"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
-    jax.config.update("jax_compilation_cache_max_size", 2**30)       # bytes: older entries evicted
 
 
 _persistent_compilation_cache()

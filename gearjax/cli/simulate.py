@@ -58,6 +58,10 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
              duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Kept signal [s] (default 0.2)."),
              settle_s: Optional[float] = typer.Option(None, "--settle-s", help="Discarded transient [s]."),
              fs: Optional[float] = typer.Option(None, "--fs", help="Output sampling rate [Hz] (default 50000)."),
+             oversample: int = typer.Option(1, "--oversample",
+                                            help="Simulate on a grid q times finer and low-pass the accelerations "
+                                                 "before sampling at --fs (anti-aliasing; needs --settle-s >= "
+                                                 "25 / fs)."),
              seed: int = typer.Option(0, "--seed", help="Random seed of the profile errors."),
              draws: int = typer.Option(1, "--draws", help="Number of profile-error draws."),
              zeta: Optional[float] = typer.Option(None, "--zeta", help="Modal damping ratio (default 0.05)."),
@@ -109,6 +113,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     if params is not None:
         fixed = {"--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
                  "--fs": fs, "--zeta": zeta, "--contact-loss": contact_loss or None,
+                 "--oversample": None if oversample == 1 else oversample,
                  **{f"--{k.replace('_', '-')}": v for k, v in geometry.fields().items()}}
         given = [k for k, v in fixed.items() if v is not None]
         if given:
@@ -183,6 +188,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
                     settle_s=settle_s, contact_loss=contact_loss, channels=names, tach_pulses_per_rev=tach_ppr,
+                    oversample=oversample,
                     faults=tuple(tuple(faults) if j == stage else () for j in range(len(train.stages))))
     speed, load_arg = profiles.build(sim.settle_s)
     if ecc is not None or pitch is not None:

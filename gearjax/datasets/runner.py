@@ -58,12 +58,13 @@ def _simulator(spec: DatasetSpec, preset: str, fault=None, geometry: Optional[di
     from .spec import _train
 
     geo = tuple(sorted((geometry or {}).items()))
+    q = spec.oversample or 1
     key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels) + ((fault,) if fault else ()) \
-        + ((geo,) if geo else ())
+        + ((geo,) if geo else ()) + ((("oversample", q),) if q > 1 else ())
     if key not in _SIMS:
         _SIMS[key] = Simulator(_train(preset, dict(geo)), fs_hz=spec.fs_hz, duration_s=spec.duration_s,
                                settle_s=spec.settle_s, channels=spec.channels,
-                               faults=None if fault is None else [fault])
+                               faults=None if fault is None else [fault], oversample=q)
     return _SIMS[key]
 
 
@@ -77,7 +78,8 @@ def _solver(spec: DatasetSpec, preset: str, obj: bool = False, fault=None, geome
     from ..dynamics.modal import ModalSolver
 
     key = ("modal", preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels, spec.precision,
-           max(spec.speeds_rps)) + ((fault,) if fault else ()) + (tuple(sorted(geometry.items())) if geometry else ())
+           max(spec.speeds_rps)) + ((fault,) if fault else ()) + (tuple(sorted(geometry.items())) if geometry else ()) \
+        + ((("oversample", spec.oversample),) if (spec.oversample or 1) > 1 else ())
     if key not in _SIMS:
         _SIMS[key] = ModalSolver(sim, dtype=spec.precision, max_speed_rps=max(100.0, max(spec.speeds_rps)))
     return _SIMS[key] if obj else _SIMS[key].run_batch
@@ -220,7 +222,8 @@ def _solve_bytes(spec: DatasetSpec) -> int:
     from ..presets import get_train
 
     n = max(len(get_train(p).dof_names) for p in spec.presets)
-    return spec.vmap_width * solve_bytes(n, spec.n_time, len(spec.channels))
+    q = spec.oversample or 1                       # the fine grid of `Simulator(oversample=q)`
+    return spec.vmap_width * solve_bytes(n, spec.n_time * q + 50 * q, len(spec.channels))
 
 
 def _memory_fit(spec: DatasetSpec, workers: int, mem: int) -> int:

@@ -72,8 +72,8 @@ MODULATION_KEYS = ("ecc_pinion_um", "ecc_gear_um", "ecc_phase_pinion_deg", "ecc_
 CHAIN_KEYS = ("snr_db", "path_resonance_hz", "path_zeta", "path_gain")
 TOP_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "settle_s",
             "fs_hz", "channels", "seed", "source", "solver", "precision", "faults") + tuple(EXTRA_AXES) \
-    + tuple(GEOMETRY_AXES)
-OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES) + tuple(GEOMETRY_AXES)   # omitted from to_dict when absent (None)
+    + tuple(GEOMETRY_AXES) + ("oversample",)
+OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES) + tuple(GEOMETRY_AXES) + ("oversample",)   # omitted from to_dict when absent (None)
 #: solvers of a dataset: "modal" (`gearjax.dynamics.modal.ModalSolver`, the fast batched
 #: path, default) or "etdrk4" (`Simulator.run_batch`, dense ETDRK4 at the Simulator's step)
 SOLVERS = ("modal", "etdrk4")
@@ -94,7 +94,10 @@ class DatasetSpec:
     sampling rate [Hz] (>= 6 x mesh frequency); channels: Simulator output channels;
     seed: root PRNG seed; solver: "modal" (default) or "etdrk4" (`SOLVERS`);
     precision: the modal solver's arithmetic, "float64" (default) or "float32" (stores are
-    float32 either way; docs/performance.md has the accuracy). Advanced: vmap_width: compiled batch width (fixes the float
+    float32 either way; docs/performance.md has the accuracy); oversample: q (default
+    none, i.e. 1): simulate on a grid q times finer and low-pass the accelerations before
+    sampling at fs_hz (`gearjax.dynamics.antialias`: what a data-acquisition front end does;
+    needs settle_s >= 25 / fs_hz; costs about q times the solve). Advanced: vmap_width: compiled batch width (fixes the float
     rounding, see `gearjax.datasets.runner`); force_invalid_samples: global indices
     whose output is replaced by NaN (to test the invalid-draw path); max_abs: largest
     plausible |signal| (channel units); larger values flag the draw invalid.
@@ -130,6 +133,7 @@ class DatasetSpec:
     source: str = "bgu"
     solver: str = "modal"
     precision: str = "float64"
+    oversample: Optional[int] = None
     vmap_width: int = 8
     force_invalid_samples: tuple = ()
     max_abs: float = 1e6
@@ -332,6 +336,7 @@ def _validated(s: DatasetSpec) -> dict:
          "seed": check_seed(s.seed),
          "solver": _checks.choice("solver", s.solver, SOLVERS),
          "precision": _checks.choice("precision", s.precision, PRECISIONS),
+         "oversample": None if s.oversample is None else _checks.integer("oversample", s.oversample, 1, 64),
          "vmap_width": _checks.integer("advanced.vmap_width", s.vmap_width, 1, 4096),
          "max_abs": _checks.number("advanced.max_abs", s.max_abs, 0.0, None, lo_open=True)}
     v.update(_geometry_axes(s, presets))
@@ -350,6 +355,10 @@ def _validated(s: DatasetSpec) -> dict:
     fi = _checks.number_list("advanced.force_invalid_samples", s.force_invalid_samples, 0, n - 1,
                              min_len=0, integer_values=True, unique=False)
     v["force_invalid_samples"] = tuple(sorted(set(fi)))
+    if v["oversample"] is not None and v["oversample"] > 1 and v["settle_s"] is not None \
+            and v["settle_s"] * v["fs_hz"] < 25 - 1e-9:
+        raise ValueError(f"settle_s = {_checks.fmt(s.settle_s)} is outside its valid range with oversample = "
+                         f"{v['oversample']}: [{25 / v['fs_hz']:g}, inf) s (the anti-alias filter's reach)")
     if v["precision"] != "float64" and v["solver"] != "modal":
         raise ValueError(f"precision = {v['precision']!r} is outside its valid range for solver = "
                          f"{v['solver']!r} (float64 only; float32 needs solver = 'modal')")

@@ -70,6 +70,7 @@ import numpy as np
 
 from .. import _checks
 from .._interp import periodic_interp
+from .antialias import decimate_centred
 from .assembly import System, with_damping
 from .etdrk4 import _block_fn
 
@@ -967,6 +968,9 @@ class ModalSolver(eqx.Module):
     max_speed_rps: float = eqx.field(static=True)
     excitation_table: Any = eqx.field(static=True)
     fault_forces: tuple = ()      # per mesh: the simulator's tooth-fault displacement force, or None
+    oversample: int = eqx.field(static=True, default=1)   # the simulator's (`gearjax.dynamics.antialias`)
+    n_out: int = eqx.field(static=True, default=0)        # output samples (at the simulator's fs_hz)
+    filtered: tuple = eqx.field(static=True, default=())  # per channel: low-passed (accelerations)
 
     def __init__(self, sim, steps_per_sample: Optional[int] = None, n_sub: int = 8, block: Optional[int] = None,
                  dtype: str = "float64",
@@ -984,7 +988,8 @@ class ModalSolver(eqx.Module):
                              "needs C diagonal in the modes of (K_mean, M)")
         system = sim.system
         cells = tuple(gms_jump_cells(m.gms) for m in system.meshes)
-        fs = float(sim.fs_hz)
+        q = int(getattr(sim, "oversample", 1))
+        fs = float(sim.fs_hz) * q                  # the integration grid (`Simulator(oversample=q)`)
         jumps = any(cells)
         # a table over several mesh periods (a faulted tooth, `gearjax.mesh.faults`): the
         # cells within one period, with their increments per period
@@ -1029,13 +1034,14 @@ class ModalSolver(eqx.Module):
                                  f"{0.5 / (1.05 * h * float(m.speed_ratio) * float(m.teeth_driver)):g}] rps at "
                                  f"fs_hz = {fs:g} with {S} steps per sample (half a mesh period per step)")
             n_ev.append(int(math.floor(nu_max * block / fs)) + 1)
-        total = sim.n_lead + sim.n_out
+        n_lead_f, n_out_f = (sim.n_lead_fine, sim.n_out_fine) if q > 1 else (sim.n_lead, sim.n_out)
+        total = n_lead_f + n_out_f
         n_sb = max(1, min(int(blocks_per_step), int(math.ceil(total / block))))
         n_macro = int(math.ceil(total / (block * n_sb)))
         lin = tuple(sim.linear_channels)
         st = _Static(active=active, n_mesh=len(meshes), fs=fs, S=S, M=n_sub, K=block, n_sb=n_sb,
-                     n_lead=int(sim.n_lead),
-                     n_out=int(sim.n_out), n_macro=n_macro, phase=phase, dtype=dtype, gms_cells=cells,
+                     n_lead=int(n_lead_f),
+                     n_out=int(n_out_f), n_macro=n_macro, phase=phase, dtype=dtype, gms_cells=cells,
                      n_events=tuple(n_ev), channels=_channel_kinds(sim.channel_names, lin, system),
                      slow=tuple(bool(v) for v in np.asarray(system.modal_omega)[np.asarray(active)] * (block / fs) < 1.0),
                      gms_periods=tuple(int(getattr(m, "n_periods", 1)) for m in meshes))
@@ -1047,6 +1053,9 @@ class ModalSolver(eqx.Module):
         self.excitation_table = excitation_table
         self.plan = _build_plan(system, st, sim.rows, lin)
         self.fault_forces = tuple(getattr(sim, "fault_forces", ()) or (None,) * len(meshes))
+        self.oversample = q
+        self.n_out = int(sim.n_out)
+        self.filtered = tuple(nm in lin for nm in sim.channel_names)
 
     # ---------------------------------------------------------------- variants
     def with_system(self, system: System) -> "ModalSolver":
@@ -1205,8 +1214,9 @@ class ModalSolver(eqx.Module):
         ys = sol.ys                                                        # (n_save, K, n_ch, B)
         sig = jnp.transpose(ys, (3, 2, 0, 1)).reshape(B, len(st.channels), -1)
         a = st.n_lead - first * K
-        sig = sig[:, :, a:a + st.n_out]
-        return (sig + draws.c0.T[:, :, None]).astype(dt)   # (diffrax promotes the saved state to float64)
+        sig = sig[:, :, a:a + st.n_out] + draws.c0.T[:, :, None]
+        sig = decimate_centred(sig, self.oversample, self.filtered, self.n_out)
+        return sig.astype(dt)   # (diffrax promotes the saved state to float64)
 
     def check_inputs(self, speed_rps, load_nm, excitations=None) -> tuple:
         """Host-side validation of a batch: (speeds (B,), loads (B,)) as numpy arrays."""

@@ -44,6 +44,7 @@ from .assembly import System, assemble, natural_frequencies, with_damping
 from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
 from .ode import OdeModel, PeriodicForce, static_equilibrium
 from .speed import LoadProfile, SpeedProfile, stack_profiles
+from .antialias import HALF_PERIODS, check_oversample, decimate_centred, fine_grid
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
 from .train import TrainConfig, check_zeta
 
@@ -136,7 +137,11 @@ class Simulator(eqx.Module):
     excitation_table: None (exact per-pair excitation at every stage) or points per mesh
     of a table over the hunting period (faster in large CPU batches; smears the force
     jumps at engagement: ~1.7 % on the spur RMS with 128); tach_pulses_per_rev: rising
-    edges per shaft revolution of the "tach" / "tach_out" channels.
+    edges per shaft revolution of the "tach" / "tach_out" channels; oversample: q >= 1,
+    integrate on a grid q times finer and low-pass the acceleration channels before
+    sampling them at fs_hz, as a measuring system does (`gearjax.dynamics.antialias`:
+    80 dB from fs/2; without it, content above fs/2 folds onto the spectrum); needs
+    settle_s >= 25 / fs_hz.
 
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
@@ -158,11 +163,14 @@ class Simulator(eqx.Module):
     squarings: tuple = eqx.field(static=True)
     fault_forces: tuple = ()                # per mesh: the faults' displacement force table, or None
     tach_pulses_per_rev: int = eqx.field(static=True, default=1)
+    oversample: int = eqx.field(static=True, default=1)
+    n_lead_fine: int = eqx.field(static=True, default=0)    # the integration grid (fs_hz * oversample)
+    n_out_fine: int = eqx.field(static=True, default=0)
 
     def __init__(self, train: TrainConfig, fs_hz: float, duration_s: float, settle_s: Optional[float] = None,
                  max_step_us: float = 10.0, contact_loss: bool = False, channels: Optional[Sequence[str]] = None,
                  zeta=None, n_phase: int = 512, phase: str = "state", excitation_table: Optional[int] = None,
-                 faults=None, tach_pulses_per_rev: int = 1):
+                 faults=None, tach_pulses_per_rev: int = 1, oversample: int = 1):
         if not isinstance(train, TrainConfig):
             raise ValueError(f"train must be a TrainConfig (e.g. gearjax.get_train('khk')), "
                              f"got {type(train).__name__}")
@@ -174,6 +182,7 @@ class Simulator(eqx.Module):
         _checks.choice("phase", phase, ("state", "nominal"))
         _checks.integer("n_phase", n_phase, 16, 1_000_000)
         ppr = _checks.integer("tach_pulses_per_rev", tach_pulses_per_rev, 1, 10_000)
+        q = check_oversample(oversample, fs)
         if excitation_table is not None:
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
@@ -182,13 +191,14 @@ class Simulator(eqx.Module):
         if n_out < 2:
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
                              f"[{2 / fs:g}, inf) s (fewer than 2 samples at fs_hz = {fs:g})")
-        steps = max(1, int(math.ceil(1e6 / (step_us * fs) - 1e-9)))
-        _check_grid(0, n_out, steps, fs)
+        steps = max(1, int(math.ceil(1e6 / (step_us * fs * q) - 1e-9)))     # per fine-grid sample
+        _check_grid(0, n_out, steps, fs, q)
         names = tuple(channels) if channels is not None else default_channels(train)
         rows, _ = _channel_rows(train, names)
         if settle is not None:
             n_lead = int(math.ceil(settle * fs - 1e-9))
-            _check_grid(n_lead, n_out, steps, fs)
+            check_oversample(q, fs, n_lead)
+            _check_grid(n_lead, n_out, steps, fs, q)
         from .assembly import _stage_faults
 
         stage_faults = _stage_faults(train, faults)
@@ -198,8 +208,9 @@ class Simulator(eqx.Module):
             zmin = max(float(np.min(np.atleast_1d(train.rig.zeta if zeta is None else zeta))), 1e-3)
             settle = min(1.0, max(0.05, 7.0 / (2 * math.pi * zmin * float(freqs[0]))))
             n_lead = int(math.ceil(settle * fs - 1e-9))
-        _check_grid(n_lead, n_out, steps, fs)
-        h = 1.0 / (fs * steps)
+            check_oversample(q, fs, n_lead)
+        _check_grid(n_lead, n_out, steps, fs, q)
+        h = 1.0 / (fs * q * steps)
         lin = tuple(nm for nm in names if nm in rows)
         self.system = system
         self.squarings = etd_squarings(system, h)
@@ -217,6 +228,8 @@ class Simulator(eqx.Module):
         self.n_per_mesh = excitation_table
         self.fault_forces = tuple(_fault_force(st, fs, n_phase) for st, fs in zip(train.stages, stage_faults))
         self.tach_pulses_per_rev = ppr
+        self.oversample = q
+        self.n_lead_fine, self.n_out_fine = fine_grid(n_lead, n_out, q)
 
     # ---------------------------------------------------------------- properties
     @property
@@ -226,7 +239,7 @@ class Simulator(eqx.Module):
     @property
     def h(self) -> float:
         """Internal step [s]."""
-        return 1.0 / (self.fs_hz * self.steps)
+        return 1.0 / (self.fs_hz * self.oversample * self.steps)
 
     @property
     def settle_s(self) -> float:
@@ -307,11 +320,15 @@ class Simulator(eqx.Module):
                          load_nm=_operand(load_nm, LoadProfile), excitations=tuple(exc),
                          contact_loss=self.contact_loss, phase=self.phase)
         x0, v0 = static_equilibrium(model)
-        t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead / self.fs_hz, self.fs_hz, self.n_out,
+        q, fs_f = self.oversample, self.fs_hz * self.oversample
+        t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead_fine / fs_f, fs_f, self.n_out_fine,
                           self.steps, mats=self.mats)
         n = system.n
         acc = jax.vmap(lambda tt, yy: model.rhs(tt, yy)[n:])(t, ys)
         lin = acc @ self.rows.T
+        if q > 1:                     # accelerations low-passed; the states at the output instants
+            lin = decimate_centred(lin.T, q, (True,) * lin.shape[1], self.n_out).T
+            t, ys = t[HALF_PERIODS * q::q][:self.n_out], ys[HALF_PERIODS * q::q][:self.n_out]
         out = []
         for nm in self.channel_names:
             if nm in self.linear_channels:
@@ -397,7 +414,7 @@ class Simulator(eqx.Module):
 
     def check_memory(self, draws: int, batch: Optional[int] = None) -> None:
         """Refuse a request whose signals cannot fit in memory (before any computation)."""
-        check_request_memory(self.system.n, self.n_out, len(self.channel_names), draws, batch)
+        check_request_memory(self.system.n, self.n_out_fine, len(self.channel_names), draws, batch)
 
 
 def _fault_force(stage, faults, n_phase: int):
@@ -410,11 +427,11 @@ def _fault_force(stage, faults, n_phase: int):
     return fault_force(faulty_gms(stage.geometry, faults, stage.gms, n_phase))
 
 
-def _check_grid(n_lead: int, n_out: int, steps: int, fs: float) -> None:
+def _check_grid(n_lead: int, n_out: int, steps: int, fs: float, q: int = 1) -> None:
     """Refuse grids that exceed int32 indexing (XLA) before anything is allocated."""
-    total = (n_lead + n_out) * steps
+    total = (n_lead + n_out) * q * steps
     if total > MAX_SAMPLES:
-        lim = MAX_SAMPLES // steps
+        lim = MAX_SAMPLES // (q * steps)
         raise ValueError(f"duration_s + settle_s = {(n_lead + n_out) / fs:g} s is outside its valid range "
                          f"(0, {lim / fs:g}] s at fs_hz = {fs:g} (int32 step count)")
 
