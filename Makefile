@@ -39,13 +39,15 @@ $(STAMP): pyproject.toml $(wildcard constraints/py*.txt)
 demo: $(STAMP)
 	$(BIN)/python -m gearjax demo --out out
 
-# The suite runs in one pytest process per core (pytest-xdist; whole test files per worker, so a
-# file's module fixtures are built once). Each process holds only its own compiled programs and
+# The suite runs in pytest-xdist worker processes: whole test files per worker (a file's module
+# fixtures are built once), each notebook on its own (tests/conftest.py's groups). Workers: the
+# cores + 1 up to 4 cores (the tests wait on subprocesses and kernels; on 2 cores 3 workers took
+# 18.4 min, 2 took 19.7), else the cores. Each process holds only its own compiled programs and
 # conftest drops them after each module (one process over the whole suite was once seen to
-# segfault inside XLA's compiler after 22 min). PYTEST_WORKERS=1 runs it in one process.
-PYTEST_WORKERS ?= auto
+# segfault inside XLA's compiler after 22 min). PYTEST_WORKERS=0 runs it in this process.
+PYTEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); echo $$(( n < 4 ? n + 1 : n )))
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup --durations=25
 
 # For each of $(PYTHONS) found: a fresh $(VENV_PREFIX)X.Y, its constraints, pytest; then each summary line.
 test-all-pythons:

@@ -35,6 +35,18 @@ def _persistent_compilation_cache() -> None:
 _persistent_compilation_cache()
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """For `--dist loadgroup` (make test): a test module is one group (one worker builds its
+    module fixtures once), except the notebooks, one group each (each runs in a kernel of
+    its own; in one group they were the suite's last straggler). Runs before xdist's own
+    hook, which reads the groups."""
+    for item in items:
+        mod = item.module.__name__ if item.module is not None else item.nodeid
+        group = f"{mod}::{item.name}" if mod.endswith("test_notebooks") else mod
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 def pytest_sessionstart(session):
     if os.environ.get("CI", "").lower() == "true" and not PHM09.is_dir():
         raise pytest.UsageError(f"CI=true but the PHM09 data {PHM09} is absent (../shared is required in CI)")

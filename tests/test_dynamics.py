@@ -164,28 +164,33 @@ def test_fourth_order_on_time_varying_stiffness():
 def test_against_an_independent_integrator():
     """The default dynamics (mesh phase from the pinion state, khk with a DIN7 draw) from
     the loaded static state over 2.5 ms (2 mesh periods: two engagements and two
-    disengagements): ETDRK4 at the default 10 us step against scipy's DOP853 (rtol 1e-10)
-    on the same right-hand side. The dynamic mesh deflection (mean removed) agrees within
-    0.1 % RMS (achieved 2.4e-4 over 4 ms). 2.5 ms, not 20: at rtol 1e-10 DOP853 needs
-    ~150 000 right-hand-side evaluations per ms here (the kinks of the linearly
-    interpolated GMS and excitation tables force tiny steps), ~10 s per ms of test time."""
-    from scipy.integrate import solve_ivp
+    disengagements): ETDRK4 at the default 10 us step against diffrax's Dopri8 (an
+    explicit 8th-order Runge-Kutta, adaptive, rtol 1e-10) on the full vector field
+    `OdeModel.rhs`. The dynamic mesh deflection (mean removed) agrees within 0.1 % RMS
+    (achieved 2.5e-4; scipy's DOP853 at rtol 1e-10 gave 2.4e-4 over 4 ms, but it ran the right-hand
+    side from Python, ~150 000 evaluations per ms: too slow for the suite)."""
+    import diffrax
 
     sim = Simulator(get_train("khk"), fs_hz=50_000.0, duration_s=0.0025, settle_s=0.0, channels=("dte_0",))
     exc = sim.draw_excitations(draw_keys(5, [0]), ProfileErrorSpec(grade=7))
     exc = tuple(jax.tree_util.tree_map(lambda v: v[0], e) for e in exc)
     model = OdeModel(system=sim.system, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=exc)
     x0, v0 = static_equilibrium(model)
-    y0 = np.asarray(jnp.concatenate([x0, v0]))
     d_etd = np.asarray(sim.run(40.0, 10.0, exc))[0]
     t = sim.times()
-    rhs = jax.jit(lambda tt, yy: model.rhs(tt, yy))
-    sol = solve_ivp(lambda tt, yy: np.asarray(rhs(tt, jnp.asarray(yy))), (0.0, t[-1]), y0, method="DOP853",
-                    t_eval=t, rtol=1e-10, atol=1e-14)
-    assert sol.success
-    d_ref = np.asarray(sim.system.meshes[0].h0) @ sol.y[:sim.system.n]
+
+    @jax.jit
+    def reference(y0):
+        return diffrax.diffeqsolve(diffrax.ODETerm(model.rhs), diffrax.Dopri8(), t0=0.0, t1=float(t[-1]), dt0=1e-7,
+                                   y0=y0, saveat=diffrax.SaveAt(ts=jnp.asarray(t)),
+                                   stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-14),
+                                   max_steps=400_000).ys
+
+    ys = np.asarray(reference(jnp.concatenate([x0, v0])))
+    d_ref = ys[:, :sim.system.n] @ np.asarray(sim.system.meshes[0].h0)
     dyn = lambda d: d - d.mean()
     rel = np.sqrt(np.mean((dyn(d_etd) - dyn(d_ref)) ** 2)) / np.std(d_ref)
+    print(f"ETDRK4 10 us vs Dopri8 rtol 1e-10: {rel:.2e} of the dynamic deflection's RMS")
     assert rel < 1e-3
 
 
