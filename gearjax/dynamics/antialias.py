@@ -23,7 +23,6 @@ force, DTE, tach) are model states, taken at the output instants unfiltered.
 from __future__ import annotations
 
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
@@ -64,17 +63,16 @@ def decimate_centred(y, q: int, filtered, n_out: int):
     if q == 1:
         return y
     taps = jnp.asarray(fir_taps(q), y.dtype)
-    L = taps.size
-    lead = y.shape[:-2]
-    n_ch, T = y.shape[-2:]
-    flat = y.reshape((-1, 1, T))
-    conv = jax.lax.conv_general_dilated(flat, taps[None, None, :], window_strides=(q,), padding="VALID",
-                                        precision=jax.lax.Precision.HIGHEST)
-    conv = conv.reshape(lead + (n_ch, -1))[..., :n_out]
+    lead, (n_ch, T) = y.shape[:-2], y.shape[-2:]
+    if T != (n_out - 1) * q + taps.size:
+        raise ValueError(f"{T} fine samples do not cover {n_out} outputs at oversample = {q} (see fine_grid)")
+    conv = jax.lax.conv_general_dilated(y.reshape((-1, 1, T)), taps[None, None, :], window_strides=(q,),
+                                        padding="VALID", precision=jax.lax.Precision.HIGHEST)
+    conv = conv.reshape(lead + (n_ch, n_out))
+    if all(filtered):
+        return conv
     point = y[..., HALF_PERIODS * q::q][..., :n_out]
-    mask = jnp.asarray(np.asarray(filtered, bool))[:, None]
-    assert conv.shape[-1] == n_out and point.shape[-1] == n_out and (T - L) // q + 1 == n_out
-    return jnp.where(mask, conv, point)
+    return jnp.where(jnp.asarray(np.asarray(filtered, bool))[:, None], conv, point)
 
 
 def check_oversample(q, fs_hz: float, n_lead=None) -> int:
@@ -87,7 +85,7 @@ def check_oversample(q, fs_hz: float, n_lead=None) -> int:
         raise ValueError(f"settle_s = {n_lead / fs_hz:g} s is outside its valid range with oversample = {q}: "
                          f"[{HALF_PERIODS / fs_hz:g}, inf) s (the anti-alias filter reaches {HALF_PERIODS} "
                          f"output periods before the first sample)")
-    if q > 1 and math.isfinite(fs_hz) and q * fs_hz > 1e8:
+    if q > 1 and q * fs_hz > 1e8:
         raise ValueError(f"oversample = {q} is outside its valid range at fs_hz = {fs_hz:g}: "
                          f"[1, {max(1, int(1e8 // fs_hz))}] (fine grid above 100 MHz)")
     return q
