@@ -15,6 +15,12 @@ A block is `vmap_width` lanes (samples) of one (preset, grade, fault) group
   one in (f_pt, F_p), F_p = 3 f_pt) on the first stage, summed with the profile errors and
   the fault force into one `PeriodicForce` over the hunting period (N_TABLE points per mesh);
 - modal damping zeta (the solver rebuilt per lane with `with_damping`, under vmap);
+- speed and load profiles (`profile_axis.operating_lanes`: one profile per lane, solver
+  "etdrk4");
+- rig stiffnesses (bearing, tilt): one assembled system per lane, built on the host
+  (`Simulator`'s assembly of the train with the lane's `RigConfig`) and stacked; the modal
+  solver's modes aligned to the group's (`ModalSolver.aligned`), then `with_system` per
+  lane under vmap (ETDRK4: `Simulator.with_system`, its propagators per lane);
 - after the simulation, the measurement chain (`MeasurementChain` with one resonance, the
   lane's parameters as `ChainParams`; noise from `noise_keys(seed, [g])` with the
   channel index folded in, as `MeasurementChain.apply_to_result`).
@@ -29,7 +35,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .fault_axis import N_PHASE, gms_tables
-from .spec import CHAIN_KEYS, EXTRA_AXES, MODULATION_KEYS, DatasetSpec
+from .profile_axis import operating_lanes
+from .spec import CHAIN_KEYS, EXTRA_AXES, MODULATION_KEYS, RIG_KEYS, DatasetSpec
 
 __all__ = ["uses_lanes", "run_block", "apply_chain", "check_fault_gms", "N_TABLE"]
 
@@ -144,7 +151,10 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
         vals = _table(tuple(parts) + ((base,) if base is not None else ()), tau)
         total = PeriodicForce(values=vals, n_per_mesh=N_TABLE, lookup=lookup)
         exc = (total,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
-    sp, ld = jnp.asarray(L["speed_rps"]), jnp.asarray(L["load_nm"])
+    sp, ld = operating_lanes(spec, sim, L, keys)        # (W,) numbers, or lists of profiles (etdrk4)
+    if any(k in L for k in RIG_KEYS):
+        systems = _rig_systems(spec, sim, solver, entry, L)
+        return np.asarray(_run_systems(spec, sim, solver, systems, sp, ld, exc, gms))
     if "zeta" in L:
         return np.asarray(_run_damped(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
     if spec.solver == "modal":
@@ -173,6 +183,9 @@ def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
     from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
 
     if spec.solver != "modal":
+        from ..dynamics.speed import stack_profiles
+
+        sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
         return _sim_damped(sim, zeta, sp, ld, exc)
     solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
     excs = tuple(exc) if exc is not None else None
@@ -180,6 +193,61 @@ def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
     if excs is not None:
         excs = _resolve_jit(solver, excs, solver.table_points(excs))
     return _modal_damped(solver, sim.train.rig, zeta, sp, ld, excs, gms, ev)
+
+
+# ---------------------------------------------------------------------- rig per lane
+def _rig_systems(spec, sim, solver, entry, L):
+    """The lanes' assembled systems (stacked, leading axis = lanes), host side: the train
+    with each lane's rig stiffnesses (and fault), assembled as `Simulator` does, damped
+    with the lane's zeta if the spec has it; for the modal solver with its modes aligned to
+    the solver's (`ModalSolver.aligned`)."""
+    import dataclasses
+
+    from ..dynamics.assembly import with_damping
+    from ..dynamics.simulate import Simulator
+
+    fault = entry.fault() if entry is not None and not entry.healthy else None
+    out = []
+    for i in range(len(L["sample"])):
+        rig = sim.train.rig.replace(**{k: float(L[k][i]) for k in RIG_KEYS if k in L})
+        lane = Simulator(dataclasses.replace(sim.train, rig=rig), fs_hz=sim.fs_hz, duration_s=spec.duration_s,
+                         settle_s=sim.settle_s, channels=spec.channels, faults=None if fault is None else [fault],
+                         oversample=spec.oversample or 1)
+        system = lane.system
+        if "zeta" in L:
+            system = with_damping(system, rig, float(L["zeta"][i]))
+        if spec.solver == "modal":
+            system = solver.aligned(system)
+        out.append(system)
+    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *out)
+
+
+@eqx.filter_jit
+def _modal_systems(solver, systems, sp, ld, excs, gms, ev):
+    def one(system, s, l, e, g):
+        return solver.with_system(system)(s[None], l[None], _one(e), _one(g), ev)[0]
+    return jax.vmap(one)(systems, sp, ld, excs, gms)
+
+
+@eqx.filter_jit
+def _sim_systems(sim, systems, sp, ld, exc):
+    return jax.vmap(lambda sy, s, l, e: sim.with_system(sy)(s, l, e))(systems, sp, ld, exc)
+
+
+def _run_systems(spec, sim, solver, systems, sp, ld, exc, gms):
+    """The block with one assembled system per lane (vmapped `with_system`)."""
+    from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
+    from ..dynamics.speed import stack_profiles
+
+    if spec.solver != "modal":
+        sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
+        return _sim_systems(sim, systems, sp, ld, exc)
+    solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
+    excs = tuple(exc) if exc is not None else None
+    ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
+    if excs is not None:
+        excs = _resolve_jit(solver, excs, solver.table_points(excs))
+    return _modal_systems(solver, systems, sp, ld, excs, gms, ev)
 
 
 # ---------------------------------------------------------------------- chain

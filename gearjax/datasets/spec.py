@@ -25,7 +25,10 @@ damping ratio), the modulation `ecc_pinion_um`, `ecc_gear_um` [um], `ecc_phase_p
 `ecc_phase_gear_deg` [deg] (`Eccentricity`), `pitch_grade` (ISO 1328-1:2013 class) or
 `f_pt_um` [um] (`PitchErrorSpec`), and the measurement chain `snr_db` [dB],
 `path_resonance_hz` [Hz], `path_zeta`, `path_gain` (`MeasurementChain`, one resonance,
-applied after the simulation); geometry grids `module_mm`, `teeth_pinion`, `teeth_gear`,
+applied after the simulation), the speed and load profiles `speed_end_rps`,
+`speed_fluct_pct`, `speed_fluct_bw_hz`, `load_fluct_pct`, `load_fluct_order`,
+`load_fluct_hz`, `load_fluct_bw_hz` (`gearjax.datasets.profile_axis`, solver "etdrk4"),
+the rig's `bearing_stiffness_n_per_m` [N/m] and `tilt_stiffness_nm_per_rad` [N m/rad]; geometry grids `module_mm`, `teeth_pinion`, `teeth_gear`,
 `helix_angle_deg`, `face_width_mm` (first stage; group-level axes right after `presets`,
 one assembly each; grid values only). A sample's random value is drawn from
 (seed, g, the key) (fault sizes: "faults[i].<field>").
@@ -50,6 +53,7 @@ import numpy as np
 from .. import _checks
 from ..random import check_seed
 from .axes import RandomAxis, parse_axis
+from .profile_axis import PROFILE_AXES, check_profiles
 
 __all__ = ["DatasetSpec", "load_spec", "MAX_SAMPLES", "TOP_KEYS", "ADVANCED_KEYS"]
 
@@ -60,7 +64,12 @@ EXTRA_AXES = {"zeta": (0.0, 0.999, False, ""),
               "ecc_phase_gear_deg": (-360.0, 360.0, False, "deg"),
               "pitch_grade": (1, 11, False, ""), "f_pt_um": (0.0, 1000.0, False, "um"),
               "snr_db": (-40.0, 200.0, False, "dB"), "path_resonance_hz": (0.0, 1e7, True, "Hz"),
-              "path_zeta": (0.0, 10.0, True, ""), "path_gain": (-1e6, 1e6, False, "")}
+              "path_zeta": (0.0, 10.0, True, ""), "path_gain": (-1e6, 1e6, False, ""),
+              **PROFILE_AXES,
+              "bearing_stiffness_n_per_m": (0.0, 1e13, True, "N/m"),
+              "tilt_stiffness_nm_per_rad": (0.0, 1e13, True, "N m/rad")}
+#: rig axes: per-sample `RigConfig` fields (one assembled system per sample, `lanes`)
+RIG_KEYS = ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad")
 #: geometry axes (grid values only: each geometry is its own assembly), overriding the
 #: first stage of every preset (`presets.get_train(name, **overrides)`): key -> (lo, hi, lo_open, integer,
 #: unit); `GearPairConfig` checks the rest (e.g. undercut, contact ratio)
@@ -149,6 +158,15 @@ class DatasetSpec:
     path_resonance_hz: Optional[tuple] = None
     path_zeta: Optional[tuple] = None
     path_gain: Optional[tuple] = None
+    speed_end_rps: Optional[tuple] = None
+    speed_fluct_pct: Optional[tuple] = None
+    speed_fluct_bw_hz: Optional[tuple] = None
+    load_fluct_pct: Optional[tuple] = None
+    load_fluct_order: Optional[tuple] = None
+    load_fluct_hz: Optional[tuple] = None
+    load_fluct_bw_hz: Optional[tuple] = None
+    bearing_stiffness_n_per_m: Optional[tuple] = None
+    tilt_stiffness_nm_per_rad: Optional[tuple] = None
     module_mm: Optional[tuple] = None
     teeth_pinion: Optional[tuple] = None
     teeth_gear: Optional[tuple] = None
@@ -478,6 +496,7 @@ def _check_physics(s: DatasetSpec) -> None:
     from ..dynamics.simulate import _channel_rows, check_operating_point
     from ..mesh.modulation import PitchErrorSpec
 
+    peak = check_profiles(s)        # (largest speed, torque) of the speed and load axes and profiles
     for p, geometry in ((p, g) for p in s.presets for g in geometries({k: getattr(s, k) for k in GEOMETRY_AXES})):
         train = _train(p, geometry)
         p = _where(p, geometry)[len("preset "):]
@@ -486,7 +505,7 @@ def _check_physics(s: DatasetSpec) -> None:
         except ValueError as e:
             raise ValueError(f"{str(e).split(';')[0]} (preset {p})") from None
         try:
-            check_operating_point(train, s.fs_hz, _top(s.speeds_rps), _top(s.loads_nm))
+            check_operating_point(train, s.fs_hz, *peak)
         except ValueError as e:
             raise ValueError(f"{e} (preset {p})") from None
         if s.zeta is not None and train.rig.damping != "modal":

@@ -123,7 +123,8 @@ def _dataset(spec: DatasetSpec, chunk: int):
 
 
 #: units of the optional axes' labels (the name's suffix otherwise)
-_UNITS = {"_um": "um", "_mm": "mm", "_deg": "deg", "_db": "dB", "_hz": "Hz"}
+_UNITS = {"_um": "um", "_mm": "mm", "_deg": "deg", "_db": "dB", "_hz": "Hz", "_rps": "rev/s", "_pct": "%",
+          "_n_per_m": "N/m", "_nm_per_rad": "N m/rad"}
 
 
 def _label_attrs(name: str) -> dict:

@@ -53,7 +53,7 @@ class MeshData(eqx.Module):
     teeth_driven: float = eqx.field(static=True)
     phase_sign: float = eqx.field(static=True, default=1.0)   # driver's sense of rotation
     speed_ratio: float = eqx.field(static=True, default=1.0)  # |driver speed| / input speed
-    force_per_nm: float = eqx.field(static=True, default=0.0)  # static mesh force per N m of brake torque [N]
+    force_per_nm: float = 0.0  # static mesh force per N m of brake torque [N] (a leaf: rig variants stack)
     crown: Optional[CrownedMesh] = None      # crowned meshes: the loaded GMS is solved per load
     offset: Optional[jnp.ndarray] = None     # (n_phase,) loaded-contact force offset e_c [N] (crowning)
     k_lin: Optional[jnp.ndarray] = None      # mean stiffness of the linear split, when gms is a loaded table

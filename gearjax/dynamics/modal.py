@@ -1064,6 +1064,28 @@ class ModalSolver(eqx.Module):
         plan = _build_plan(system, self.st, self.rows, self.lin_names)
         return eqx.tree_at(lambda s: (s.system, s.plan), self, (system, plan))
 
+    def aligned(self, system: System) -> System:
+        """Another concrete system of the same structure (e.g. other rig stiffnesses) with
+        its modes reordered so that the ones the meshes excite occupy this solver's active
+        slots (host side; then `with_system` of it, or of a batch of them, is exact): the
+        modes are sorted by frequency, and a change of the rig may move an excited mode
+        past one that no mesh excites. ValueError if it excites more modes than this one."""
+        Phi = np.asarray(system.modal_phi)
+        bs = np.stack([Phi.T @ np.asarray(v) for m in system.meshes for v in (m.h0, m.h1)])
+        mag = np.max(np.abs(bs), axis=0)
+        act = [int(i) for i in np.nonzero(mag > 1e-10 * mag.max())[0]]
+        slots = list(self.st.active)
+        if len(act) > len(slots):
+            raise ValueError(f"the system's meshes excite {len(act)} modes, this solver's {len(slots)}: "
+                             f"not of the same structure")
+        rest = [i for i in range(Phi.shape[1]) if i not in act]
+        perm = np.empty(Phi.shape[1], dtype=int)
+        free = [i for i in range(Phi.shape[1]) if i not in slots[:len(act)]]
+        perm[slots[:len(act)]] = act
+        perm[free] = rest
+        return eqx.tree_at(lambda s: (s.modal_omega, s.modal_phi, s.modal_c), system,
+                           (system.modal_omega[perm], system.modal_phi[:, perm], system.modal_c[perm]))
+
     def with_damping(self, zeta, rig) -> "ModalSolver":
         """`with_system` for modal damping zeta (as `Simulator.with_damping`; rig: the train's)."""
         return self.with_system(with_damping(self.system, rig, zeta))
