@@ -409,16 +409,26 @@ def draw_profile_errors(key, geometry, spec: ProfileErrorSpec = ProfileErrorSpec
     spec: `ProfileErrorSpec`. scales: optional (f_Ha, f_f, random) factors overriding
     the spec's (may be traced).
     """
-    key = check_key(key)
     if not isinstance(spec, ProfileErrorSpec):
         raise ValueError(f"spec must be a ProfileErrorSpec, got {type(spec).__name__}")
+    return draw_with_args(key, profile_draw_args(geometry, spec), spec, scales)
+
+
+def profile_draw_args(geometry, spec: ProfileErrorSpec) -> tuple:
+    """What a draw takes from the geometry, as hashable numbers: (z_p, z_g, tolerances of
+    both wheels, helix-slope tolerances, cycles per wheel, the spec without its scales).
+    Geometries with the same tolerance classes share them (and one compiled draw)."""
     z_p, z_g, *_ = _geometry_numbers(geometry)
     tol_p, tol_g = spec.tolerances(geometry)
     hb = spec.helix_tolerances_um(geometry)
     n_p, n_g = spec.n_cycles_for(z_p, "pinion"), spec.n_cycles_for(z_g, "gear")
-    sc = _scales(spec, scales)
     static = dataclasses.replace(spec, scale_f_Ha=1.0, scale_f_f=1.0, scale_random=1.0)
-    return _draw_jit(key, sc, z_p, z_g, tol_p, tol_g, hb, n_p, n_g, static)
+    return (z_p, z_g, tol_p, tol_g, hb, n_p, n_g, static)
+
+
+def draw_with_args(key, args: tuple, spec: ProfileErrorSpec, scales=None) -> ProfileErrors:
+    """`draw_profile_errors` from `profile_draw_args` (traceable in the key)."""
+    return _draw_jit(check_key(key), _scales(spec, scales), *args)
 
 
 @eqx.filter_jit

@@ -59,8 +59,8 @@ import numpy as np
 from .. import _checks
 from .._cache import BoundedCache
 from .deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
-                         _geometry_numbers, draw_profile_errors, e_wheel, profile_coordinates, row_coordinates,
-                         row_positions)
+                         _geometry_numbers, draw_with_args, e_wheel, profile_coordinates,
+                         profile_draw_args, row_coordinates, row_positions)
 from .geometry import GearPair, GearPairConfig
 from .stiffness import GMSOptions, StiffnessTable, default_n_pairs, paper_slices, stiffness_table
 
@@ -671,9 +671,11 @@ def mesh_excitation(geometry, errors: ProfileErrors, options: GMSOptions = GMSOp
 
 
 @eqx.filter_jit
-def _batch(keys, cfg, spec, quad, lookup):
+def _batch(keys, args, spec, quad, lookup):
+    # args: `profile_draw_args` (hashable numbers, not the GearPairConfig: geometries of
+    # the same tolerance classes and quadrature sizes share one compile)
     def one(k):
-        return build_excitation(quad, draw_profile_errors(k, cfg, spec), lookup)
+        return build_excitation(quad, draw_with_args(k, args, spec), lookup)
 
     return jax.vmap(one)(keys)
 
@@ -703,7 +705,7 @@ def draw_excitations(keys, geometry: GearPairConfig, spec: ProfileErrorSpec = Pr
               and quad.interpolation == conv.interpolation and quad.n_points == spec.n_profile):
         quad = deviation_quadrature_for(geometry, options, spec.n_profile, conv.grid, conv.interpolation,
                                         n_lead=n_lead, n_fine=n_fine)
-    return _batch(keys, geometry, spec, quad, conv.excitation_phase)
+    return _batch(keys, profile_draw_args(geometry, spec), spec, quad, conv.excitation_phase)
 
 
 def force_over_hunting_period(exc: MeshExcitation, n_per_mesh: int = 64):
