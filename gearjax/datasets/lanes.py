@@ -17,10 +17,12 @@ A block is `vmap_width` lanes (samples) of one (preset, grade, fault) group
 - modal damping zeta (the solver rebuilt per lane with `with_damping`, under vmap);
 - speed and load profiles (`profile_axis.operating_lanes`: one profile per lane, solver
   "etdrk4");
-- rig stiffnesses (bearing, tilt): one assembled system per lane, built on the host
-  (`Simulator`'s assembly of the train with the lane's `RigConfig`) and stacked; the modal
-  solver's modes aligned to the group's (`ModalSolver.aligned`), then `with_system` per
-  lane under vmap (ETDRK4: `Simulator.with_system`, its propagators per lane);
+- rig stiffnesses (bearing, tilt) and random geometry (module, helix angle, face width):
+  one assembled system per lane, built on the host (`Simulator`'s assembly of the train
+  with the lane's `RigConfig` and geometry) and stacked; the modal solver's modes aligned
+  to the group's (`ModalSolver.aligned`), then `with_system` per lane under vmap (ETDRK4:
+  `Simulator.with_system`, its propagators per lane); random geometry also gives each lane
+  its GMS table (`BatchedGMS`) and its profile-error draw, tabulated (`_lane_systems`);
 - after the simulation, the measurement chain (`MeasurementChain` with one resonance, the
   lane's parameters as `ChainParams`; noise from `noise_keys(seed, [g])` with the
   channel index folded in, as `MeasurementChain.apply_to_result`).
@@ -41,6 +43,7 @@ from .spec import CHAIN_KEYS, EXTRA_AXES, MODULATION_KEYS, RIG_KEYS, DatasetSpec
 __all__ = ["uses_lanes", "run_block", "apply_chain", "check_fault_gms", "N_TABLE"]
 
 N_TABLE = 1024               # points per mesh of the summed excitation table (a multiple of N_PHASE)
+GEOMETRY_TABLE = 2048        # points per mesh of a random-geometry lane's profile-error table
 _CACHE: dict = {}
 
 
@@ -152,8 +155,12 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
         total = PeriodicForce(values=vals, n_per_mesh=N_TABLE, lookup=lookup)
         exc = (total,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
     sp, ld = operating_lanes(spec, sim, L, keys)        # (W,) numbers, or lists of profiles (etdrk4)
-    if any(k in L for k in RIG_KEYS):
-        systems = _rig_systems(spec, sim, solver, entry, L)
+    if any(k in L for k in RIG_KEYS) or spec.lane_geometry_keys:
+        systems, lane_gms, lane_exc = _lane_systems(spec, sim, solver, entry, L, keys)
+        if lane_exc is not None:           # random geometry: the first stage's errors of each lane's own
+            exc = (lane_exc,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
+        if lane_gms is not None:
+            gms = (lane_gms,) + (None,) * (len(train.stages) - 1)
         return np.asarray(_run_systems(spec, sim, solver, systems, sp, ld, exc, gms))
     if "zeta" in L:
         return np.asarray(_run_damped(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
@@ -196,21 +203,39 @@ def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
 
 
 # ---------------------------------------------------------------------- rig per lane
-def _rig_systems(spec, sim, solver, entry, L):
-    """The lanes' assembled systems (stacked, leading axis = lanes), host side: the train
-    with each lane's rig stiffnesses (and fault), assembled as `Simulator` does, damped
-    with the lane's zeta if the spec has it; for the modal solver with its modes aligned to
-    the solver's (`ModalSolver.aligned`)."""
+def _lane_systems(spec, sim, solver, entry, L, keys):
+    """Per-lane assemblies, host side: (systems stacked over the lanes, the first mesh's
+    `BatchedGMS` or None, the first stage's profile-error force as a batched
+    `PeriodicForce` or None). Each lane's train is the group's with the lane's rig
+    stiffnesses and random geometry, assembled as `Simulator` does (with the group's fault),
+    damped with the lane's zeta if the spec has it, and for the modal solver with its modes
+    aligned to the solver's (`ModalSolver.aligned`). With random geometry each lane also
+    gets its own GMS table and its own profile-error draw (`Simulator.draw_excitations` of
+    its geometry and grade, the lane's key), tabulated over the hunting period (N_TABLE
+    points per mesh) so that every lane has the same shapes."""
     import dataclasses
 
     from ..dynamics.assembly import with_damping
+    from ..dynamics.modal import BatchedGMS
     from ..dynamics.simulate import Simulator
+    from ..mesh.deviations import ProfileErrorSpec
+    from ..mesh.modulation import _stage_lookup
+    from .spec import _train
 
     fault = entry.fault() if entry is not None and not entry.healthy else None
-    out = []
+    geo_keys = spec.lane_geometry_keys
+    group = spec.geometry_of(int(L["sample"][0]))
+    st0 = sim.train.stages[0]
+    H = math.lcm(st0.geometry.teeth_pinion, st0.geometry.teeth_gear)
+    n_tab = GEOMETRY_TABLE
+    tau = jnp.arange(H * n_tab, dtype=jnp.float64) / n_tab
+    systems, tables, forces = [], [], []
     for i in range(len(L["sample"])):
+        train = sim.train
+        if geo_keys:
+            train = _train(L["preset"][i], dict(group, **{k: float(L[k][i]) for k in geo_keys}))
         rig = sim.train.rig.replace(**{k: float(L[k][i]) for k in RIG_KEYS if k in L})
-        lane = Simulator(dataclasses.replace(sim.train, rig=rig), fs_hz=sim.fs_hz, duration_s=spec.duration_s,
+        lane = Simulator(dataclasses.replace(train, rig=rig), fs_hz=sim.fs_hz, duration_s=spec.duration_s,
                          settle_s=sim.settle_s, channels=spec.channels, faults=None if fault is None else [fault],
                          oversample=spec.oversample or 1)
         system = lane.system
@@ -218,8 +243,40 @@ def _rig_systems(spec, sim, solver, entry, L):
             system = with_damping(system, rig, float(L["zeta"][i]))
         if spec.solver == "modal":
             system = solver.aligned(system)
-        out.append(system)
-    return jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *out)
+        systems.append(system)
+        if geo_keys:
+            tables.append(np.asarray(system.meshes[0].gms))
+            e = lane.draw_excitations(keys[i:i + 1], ProfileErrorSpec(grade=int(L["grade"][i]), source=spec.source))
+            forces.append(None if e is None else e[0])
+    stacked = jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *systems)
+    if not geo_keys:
+        return stacked, None, None
+    n_cells = max(1, len(solver.st.gms_cells[0])) if spec.solver == "modal" else 1
+    gms = BatchedGMS.from_tables(np.stack(tables), n_cells=n_cells)
+    return stacked, gms, _lane_forces(spec, solver, forces, tau, n_tab, _stage_lookup(st0))
+
+
+def _lane_forces(spec, solver, forces, tau, n_tab: int, lookup):
+    """The lanes' first-stage profile-error excitations (each batched, B = 1; None: ideal)
+    as one batch: stacked as drawn where every lane's has the same shapes and the solver
+    would use them as drawn (the modal solver's jump events of a spur pair; the ETDRK4
+    solver's drawn curves), so a lane equals its own Simulator's run; otherwise (shapes
+    differ, e.g. another slice count, or the modal solver tabulates them anyway) each
+    tabulated over the hunting period at n_tab points per mesh (`ModalSolver`'s "auto"
+    table: the same values it would use)."""
+    from ..dynamics.ode import PeriodicForce
+
+    drawn = [f for f in forces if f is not None]
+    if not drawn:
+        return None
+    as_drawn = spec.solver != "modal" or solver.table_points((drawn[0],))[0] is None
+    shapes = {(jax.tree_util.tree_structure(f), tuple(np.shape(x) for x in jax.tree_util.tree_leaves(f)))
+              for f in drawn}
+    if as_drawn and len(shapes) == 1:
+        full = [f if f is not None else drawn[0].scaled(0.0) for f in forces]
+        return jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *full)
+    vals = [np.zeros((1, tau.size)) if f is None else np.asarray(_table((f,), tau)) for f in forces]
+    return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=n_tab, lookup=lookup)
 
 
 @eqx.filter_jit

@@ -28,10 +28,12 @@ damping ratio), the modulation `ecc_pinion_um`, `ecc_gear_um` [um], `ecc_phase_p
 applied after the simulation), the speed and load profiles `speed_end_rps`,
 `speed_fluct_pct`, `speed_fluct_bw_hz`, `load_fluct_pct`, `load_fluct_order`,
 `load_fluct_hz`, `load_fluct_bw_hz` (`gearjax.datasets.profile_axis`, solver "etdrk4"),
-the rig's `bearing_stiffness_n_per_m` [N/m] and `tilt_stiffness_nm_per_rad` [N m/rad]; geometry grids `module_mm`, `teeth_pinion`, `teeth_gear`,
-`helix_angle_deg`, `face_width_mm` (first stage; group-level axes right after `presets`,
-one assembly each; grid values only). A sample's random value is drawn from
-(seed, g, the key) (fault sizes: "faults[i].<field>").
+the rig's `bearing_stiffness_n_per_m` [N/m] and `tilt_stiffness_nm_per_rad` [N m/rad];
+geometry `module_mm`, `teeth_pinion`, `teeth_gear`, `helix_angle_deg`, `face_width_mm`
+(first stage; group-level axes right after `presets`: a grid value is one assembly per
+group; module, helix angle and face width may be random, one assembly per sample,
+`gearjax.datasets.lanes`; teeth counts grid values only). A sample's random value is
+drawn from (seed, g, the key) (fault sizes: "faults[i].<field>").
 
 Every value is checked with `gearjax._checks` when the spec is built, and unknown keys
 are errors naming the key (TOML: https://toml.io/en/v1.0.0). No Simulator is built:
@@ -42,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import json
 import math
 import tomllib
@@ -70,7 +73,7 @@ EXTRA_AXES = {"zeta": (0.0, 0.999, False, ""),
               "tilt_stiffness_nm_per_rad": (0.0, 1e13, True, "N m/rad")}
 #: rig axes: per-sample `RigConfig` fields (one assembled system per sample, `lanes`)
 RIG_KEYS = ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad")
-#: geometry axes (grid values only: each geometry is its own assembly), overriding the
+#: geometry axes (a grid value is a group's assembly; random module, helix, face width: per sample), overriding the
 #: first stage of every preset (`presets.get_train(name, **overrides)`): key -> (lo, hi, lo_open, integer,
 #: unit); `GearPairConfig` checks the rest (e.g. undercut, contact ratio)
 GEOMETRY_AXES = {"module_mm": (0.0, 100.0, True, False, "mm"), "teeth_pinion": (3, 100_000, False, True, ""),
@@ -124,9 +127,11 @@ class DatasetSpec:
     acceleration channels after the simulation, noise keys `noise_keys(seed, [g])` with
     the channel index folded in). Each is stored as a per-sample label of the same name
     (faults: fault, fault_type, fault_wheel, fault_tooth, fault_<size>).
-    Geometry (grid values only, each a group with its own Simulator and solver):
-    module_mm, teeth_pinion, teeth_gear, helix_angle_deg, face_width_mm override the
-    first stage of every preset (`gearjax.presets.get_train(name, **overrides)`).
+    Geometry: module_mm, teeth_pinion, teeth_gear, helix_angle_deg, face_width_mm override
+    the first stage of every preset (`gearjax.presets.get_train(name, **overrides)`); grid
+    values make groups, each with its own Simulator and solver; module_mm,
+    helix_angle_deg and face_width_mm may be random (the group's assembly at mid-range,
+    each sample its own assembly, GMS and draw: `gearjax.datasets.lanes`).
     """
 
     presets: tuple
@@ -254,9 +259,17 @@ class DatasetSpec:
         return math.prod(self.grid_shape[k:])
 
     def geometry_of(self, g: int) -> dict:
-        """The geometry overrides of sample g ({} without geometry axes)."""
+        """The geometry overrides of sample g's group ({} without geometry axes): its grid
+        values, and the mid-range value of each random geometry axis (the group's nominal
+        assembly; each sample's own value is its label, `lane_geometry_keys`)."""
         lab = self.labels([g])
-        return {k: lab[k][0].item() for k in self.geometry_keys}
+        return {k: _mid(getattr(self, k)) if isinstance(getattr(self, k), RandomAxis) else lab[k][0].item()
+                for k in self.geometry_keys}
+
+    @property
+    def lane_geometry_keys(self) -> tuple:
+        """The geometry axes drawn per sample (random: one assembly per sample, `lanes`)."""
+        return tuple(k for k in self.geometry_keys if isinstance(getattr(self, k), RandomAxis))
 
     @property
     def random_axes(self) -> tuple:
@@ -389,11 +402,10 @@ def _geometry_axes(s: DatasetSpec, presets) -> dict:
     v = {}
     for k, (lo, hi, lo_open, integer, unit) in GEOMETRY_AXES.items():
         x = getattr(s, k)
-        if isinstance(x, (dict, RandomAxis)):
-            raise ValueError(f"{k}: a geometry axis takes grid values only (each geometry needs its own "
-                             f"assembly: GMS, system, modes); random geometry is not supported")
-        v[k] = None if x is None else _checks.number_list(k, x, lo, hi, lo_open=lo_open, unit=unit,
-                                                          integer_values=integer)
+        if isinstance(x, (dict, RandomAxis)) and integer:
+            raise ValueError(f"{k}: a teeth count takes grid values only (it sets array shapes: the per-tooth "
+                             f"errors, the hunting period, the solver's plan); give a list")
+        v[k] = None if x is None else _values_or_axis(k, x, lo, hi, lo_open=lo_open, unit=unit, integer=integer)
     for p in presets:
         for geo in geometries(v):
             _train(p, geo)
@@ -401,11 +413,20 @@ def _geometry_axes(s: DatasetSpec, presets) -> dict:
 
 
 def geometries(v) -> list:
-    """Every combination of the geometry grids in a dict of spec values ([{}] if none)."""
+    """Every combination of the geometry grids in a dict of spec values ([{}] if none); a
+    random axis contributes its bounds and its mid-range value (the checks' corners and
+    the group's nominal assembly)."""
     import itertools
 
     keys = [k for k in GEOMETRY_AXES if v.get(k) is not None]
-    return [dict(zip(keys, c)) for c in itertools.product(*(v[k] for k in keys))]
+    vals = [(v[k].bounds[0], _mid(v[k]), v[k].bounds[1]) if isinstance(v[k], RandomAxis) else v[k] for k in keys]
+    return [dict(zip(keys, c)) for c in itertools.product(*vals)]
+
+
+def _mid(ax: RandomAxis) -> float:
+    """The mid-range value of a random axis."""
+    lo, hi = ax.bounds
+    return 0.5 * (lo + hi)
 
 
 def _where(preset: str, geometry: dict) -> str:
@@ -519,6 +540,7 @@ def _check_physics(s: DatasetSpec) -> None:
                     PitchErrorSpec(grade=int(a)).tolerances_um(geo)
                 except ValueError as e:
                     raise ValueError(f"pitch_grade: {e} (preset {p})") from None
+    _check_lane_geometry(s)
     if s.faults is not None and s.solver == "etdrk4":
         for e in s.faults:
             if e.random:
@@ -535,6 +557,47 @@ def _check_physics(s: DatasetSpec) -> None:
             raise ValueError(f"{key}: the path's decay time 14 / (2 pi path_zeta path_resonance_hz) = {decay:.3g} s "
                              f"at the lowest values exceeds duration_s = {s.duration_s:g} s (raise them or the "
                              f"duration)")
+
+
+def _check_lane_geometry(s: DatasetSpec) -> None:
+    """Random geometry (one assembly per sample, `lanes`): not with faults, modulation or
+    crowning (those are built on the group's nominal geometry), and the GMS of every
+    corner must have the nominal's jump structure (a spur-like table with jumps, or a
+    smooth one: the modal solver's plan holds it)."""
+    keys = s.lane_geometry_keys
+    if not keys:
+        return
+    if s.faults is not None:
+        raise ValueError(f"{keys[0]}: random geometry with faults is not supported (the fault's GMS is built on "
+                         f"the group's nominal geometry); give grid values")
+    for k in MODULATION_KEYS:
+        if getattr(s, k) is not None:
+            raise ValueError(f"{keys[0]}: random geometry with {k} is not supported (the modulation is built on "
+                             f"the group's nominal geometry); give grid values")
+    grid = {k: getattr(s, k) for k in GEOMETRY_AXES}
+    for p in s.presets:
+        for geo in geometries({k: v for k, v in grid.items() if not isinstance(v, RandomAxis)}):
+            nominal = dict(geo, **{k: _mid(grid[k]) for k in keys})
+            n0 = jump_count(_train(p, nominal).stages[0])
+            for corner in geometries(dict(grid, **{k: [v] for k, v in geo.items()})):
+                st = _train(p, corner).stages[0]
+                if st.geometry.crowning_um > 0:
+                    raise ValueError(f"{keys[0]}: random geometry on a crowned stage is not supported "
+                                     f"({_where(p, corner)})")
+                if jump_count(st) != n0:
+                    raise ValueError(f"{', '.join(keys)}: the GMS at {_where(p, corner)} has {jump_count(st)} jump cells, "
+                                     f"the mid-range geometry's {n0} (the range spans spur-like and smooth mesh "
+                                     f"stiffness); narrow the range or give grid values")
+
+
+@functools.lru_cache(maxsize=256)
+def jump_count(stage) -> int:
+    """Jump cells of a stage's GMS over one mesh period (`gms_jump_cells` of the 512-point
+    table the assembly uses): 0 for a smooth (helical) table."""
+    from ..dynamics.modal import gms_jump_cells
+    from ..mesh.stiffness import gms_cycle
+
+    return len(gms_jump_cells(np.asarray(gms_cycle(stage.geometry, stage.gms, 512)[1])))
 
 
 def _bounds_of(v) -> tuple:

@@ -140,8 +140,9 @@ class BatchedGMS(eqx.Module):
     n_periods: int = eqx.field(static=True, default=1)    # mesh periods a table spans
 
     @staticmethod
-    def from_tables(tables, ratio: float = 20.0, n_periods: int = 1) -> "BatchedGMS":
-        """From tables (B, n_phase) over n_periods mesh periods each (host side)."""
+    def from_tables(tables, ratio: float = 20.0, n_periods: int = 1, n_cells: int = 1) -> "BatchedGMS":
+        """From tables (B, n_phase) over n_periods mesh periods each (host side); at least
+        n_cells jump cells per table (padded: a fixed count keeps one compile per shape)."""
         t = np.asarray(tables, dtype=float)
         P = _checks.integer("n_periods", n_periods, 1, 100_000)
         if t.ndim == 2 and t.shape[1] % P:
@@ -151,7 +152,7 @@ class BatchedGMS(eqx.Module):
         if not np.all(np.isfinite(t)) or np.any(t <= 0):
             raise ValueError("tables must be finite and positive [N/m]")
         cells = [gms_jump_cells(row, ratio, periods=P) for row in t]
-        n_c = max(1, max(len(c) for c in cells))
+        n_c = max(1, int(n_cells), max(len(c) for c in cells))
         arr = np.zeros((t.shape[0], n_c), dtype=np.int32)
         for i, c in enumerate(cells):
             c = list(c) + [int(np.argmax(np.abs(np.roll(t[i], -1) - t[i]))) % (t.shape[1] // P)] * (n_c - len(c))
