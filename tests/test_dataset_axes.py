@@ -278,8 +278,8 @@ def test_geometry_grid_groups_and_equals_its_own_simulator():
     exc = sim.draw_excitations(draw_keys(1, [0, 1]), ProfileErrorSpec(grade=6))
     ref = np.asarray(ModalSolver(sim, max_speed_rps=100.0).run_batch(lab["speed_rps"][:2], lab["load_nm"][:2], exc))
     assert valid.all() and np.array_equal(y, ref)
-    for line, match in (('teeth_pinion = {dist = "integer", low = 18, high = 22}', r"teeth_pinion: a teeth count takes "
-                         r"grid values only"),
+    for line, match in (('teeth_pinion = {dist = "integer", low = 18, high = 200}', r"teeth_pinion: a random teeth "
+                         r"count takes at most 64 values"),
                         ("helix_angle_deg = [50.0]", r"helix_angle_deg\[0\] = 50\.0 is outside its valid range"),
                         ("teeth_pinion = [2]", r"teeth_pinion\[0\] = 2 is outside its valid range"),
                         ("module_mm = [0.0]", r"module_mm\[0\] = 0\.0 is outside its valid range")):

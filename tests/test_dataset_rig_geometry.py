@@ -1,5 +1,5 @@
-"""Random (continuous) geometry as a dataset axis (issue 16 item 6): each sample gets its
-own assembly, GMS and profile-error draw, and equals the ModalSolver of a Simulator built
+"""Random geometry as a dataset axis (issue 16 item 6): each sample gets its own assembly,
+GMS and profile-error draw (a drawn teeth count: its own solver), and equals the ModalSolver of a Simulator built
 on `get_train(preset, **its geometry)`; the spur path stacks the lanes' excitations as
 drawn (exact jump events); bad geometry ranges are refused naming the keys."""
 import numpy as np
@@ -15,7 +15,8 @@ duration_s = 0.02
 settle_s = 0.01
 fs_hz = 20000.0
 channels = ["vertical", "mesh_force_0"]
-seed = 3
+seed = 7
+teeth_gear = {dist = "choice", values = [38, 40]}
 module_mm = {dist = "uniform", low = 1.8, high = 2.5}
 helix_angle_deg = {dist = "uniform", low = 15.0, high = 25.0}
 face_width_mm = {dist = "uniform", low = 15.0, high = 25.0}
@@ -26,10 +27,11 @@ vmap_width = 2
 
 
 def test_random_geometry_samples_equal_their_own_modal_solver():
-    """khk with module, helix angle and face width drawn per sample (and modal damping):
-    each sample equals ModalSolver(Simulator(get_train("khk", **geometry))) for its key;
-    the group's nominal assembly is the mid-range geometry; a sample computed alone is
-    bit-identical."""
+    """khk with the gear's teeth, module, helix angle and face width drawn per sample (and
+    modal damping), the two samples of one block with different teeth counts: each sample
+    equals ModalSolver(Simulator(get_train("khk", **geometry))) for its key; the nominal
+    assembly is the sample's teeth count with the mid-range continuous geometry; a sample
+    computed alone is bit-identical."""
     import dataclasses
 
     import gearjax.datasets as D
@@ -41,20 +43,22 @@ def test_random_geometry_samples_equal_their_own_modal_solver():
 
     spec = D.DatasetSpec.from_toml(GEO_SPEC)
     assert spec.lane_geometry_keys == ("module_mm", "helix_angle_deg", "face_width_mm")
-    assert spec.geometry_of(1) == {"module_mm": 2.15, "helix_angle_deg": 20.0, "face_width_mm": 20.0}
-    assert spec.group_size == 2 and spec.random_axes == ("module_mm", "helix_angle_deg", "face_width_mm")
+    assert spec.random_teeth_keys == ("teeth_gear",)
     lab = spec.labels()
+    assert list(lab["teeth_gear"]) == [38, 40]
+    assert spec.geometry_of(1) == {"module_mm": 2.15, "teeth_gear": 40, "helix_angle_deg": 20.0, "face_width_mm": 20.0}
+    assert spec.group_size == 2 and spec.random_axes == ("module_mm", "teeth_gear", "helix_angle_deg", "face_width_mm")
     y, valid = D.simulate_samples(spec, [0, 1])
     assert valid.all()
     alone, _ = D.simulate_samples(spec, [1])
     assert np.array_equal(alone[0], y[1])
     rms = []
     for i in range(2):
-        geo = {k: float(lab[k][i]) for k in spec.lane_geometry_keys}
+        geo = {k: lab[k][i].item() for k in spec.geometry_keys}
         train = get_train("khk", **geo)
         train = dataclasses.replace(train, rig=train.rig.replace(zeta=0.04))
         sim = Simulator(train, fs_hz=20000.0, duration_s=0.02, settle_s=0.01, channels=["vertical", "mesh_force_0"])
-        exc = sim.draw_excitations(draw_keys(3, [i]), ProfileErrorSpec(grade=7))
+        exc = sim.draw_excitations(draw_keys(7, [i]), ProfileErrorSpec(grade=7))
         ref = np.asarray(ModalSolver(sim, max_speed_rps=100.0).run_batch([20.0], [10.0], exc))[0]
         rel = np.sqrt(np.mean((y[i] - ref) ** 2, axis=-1) / np.mean(ref**2, axis=-1))
         assert np.all(rel < 1e-6), (geo, rel)
@@ -76,14 +80,15 @@ def test_spur_lanes_keep_the_drawn_excitations():
     from gearjax.presets import get_train
     from gearjax.random import draw_keys
 
-    text = GEO_SPEC.replace('"khk"', '"bgu_spur_17_38"').replace(
+    text = GEO_SPEC.replace('teeth_gear = {dist = "choice", values = [38, 40]}\n', "")
+    text = text.replace('"khk"', '"bgu_spur_17_38"').replace(
         'module_mm = {dist = "uniform", low = 1.8, high = 2.5}', 'module_mm = {dist = "uniform", low = 2.5, high = 3.5}')
     text = text.replace('helix_angle_deg = {dist = "uniform", low = 15.0, high = 25.0}\n', "").replace(
         'face_width_mm = {dist = "uniform", low = 15.0, high = 25.0}', 'face_width_mm = {dist = "uniform", low = 12.0, high = 18.0}')
     spec = D.DatasetSpec.from_toml(text)
     lab = spec.labels()
     sim = runner._simulator(spec, "bgu_spur_17_38", None, spec.geometry_of(0))
-    keys = draw_keys(3, [0, 1])
+    keys = draw_keys(7, [0, 1])
     forces, tau = [], np.linspace(0.0, 37.9, 997)
     for i in range(2):
         s = Simulator(get_train("bgu_spur_17_38", module_mm=float(lab["module_mm"][i]),
@@ -106,7 +111,7 @@ def test_spur_lanes_keep_the_drawn_excitations():
     ('helix_angle_deg = {dist = "uniform", low = 0.0, high = 25.0}',
      r"module_mm, helix_angle_deg, face_width_mm: the GMS at preset khk with .* has \d+ jump cells, the "
      r"mid-range geometry's 0"),
-    ('teeth_gear = {dist = "integer", low = 38, high = 42}', r"teeth_gear: a teeth count takes grid values only"),
+    ('teeth_gear = {dist = "integer", low = 38, high = 200}', r"teeth_gear: a random teeth count takes at most 64 values"),
     ('ecc_gear_um = [10.0]', r"module_mm: random geometry with ecc_gear_um is not supported"),
     ('faults = ["missing:wheel=gear,tooth=0"]', r"module_mm: random geometry with faults is not supported"),
     ('module_mm = {dist = "uniform", low = 1.8, high = 200.0}', r"module_mm\.high = 200\.0 is outside its valid range"),

@@ -138,7 +138,9 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
         lanes = a + np.arange(W)
         pos = np.clip(lanes, idx[0], idx[-1]) - idx[0]
         keys = draw_keys(spec.seed, idx[pos])
-        if general:
+        if general and spec.random_teeth_keys:
+            y = _teeth_block(spec, preset, entry, lab, pos, idx)
+        elif general:
             y = LN.run_block(spec, sim, solver, entry, {k: v[pos] for k, v in lab.items()}, keys)
         else:
             exc = sim.draw_excitations(keys, pspec)
@@ -154,6 +156,28 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
     valid = np.all(np.isfinite(out), axis=(1, 2)) & (peak <= spec.max_abs)
     out[~valid] = np.nan
     return out, valid
+
+
+def _teeth_block(spec: DatasetSpec, preset: str, entry, lab: dict, pos, idx) -> np.ndarray:
+    """A block whose lanes draw their teeth counts: one run per distinct count among them,
+    on that assembly's own Simulator and solver (cached per count), at the full width with
+    the other lanes filled by copies of one of its lanes (a lane's result depends on the
+    width, not on the other lanes), each lane taken from the run of its own count."""
+    from ..random import draw_keys
+    from . import lanes as LN
+
+    geos = [tuple(sorted(spec.geometry_of(int(idx[p])).items())) for p in pos]
+    y = None
+    for geo in sorted(set(geos)):
+        mine = np.array([g == geo for g in geos])
+        p_c = np.where(mine, pos, pos[np.argmax(mine)])
+        fault = entry.fault() if entry is not None and not entry.healthy else None
+        sim = _simulator(spec, preset, fault, dict(geo))
+        solver = _solver(spec, preset, obj=True, fault=fault, geometry=dict(geo))
+        y_c = LN.run_block(spec, sim, solver, entry, {k: v[p_c] for k, v in lab.items()}, draw_keys(spec.seed, idx[p_c]))
+        y = np.empty_like(y_c) if y is None else y
+        y[mine] = y_c[mine]
+    return y
 
 
 class _CompileClock:

@@ -93,6 +93,7 @@ PRECISIONS = ("float64", "float32")
 ADVANCED_KEYS = ("vmap_width", "force_invalid_samples", "max_abs")
 REQUIRED_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "fs_hz")
 MAX_SAMPLES = 2**32          # distinct 32-bit fold_in indices
+MAX_TEETH_VALUES = 64        # distinct teeth counts of a random teeth axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,13 +264,21 @@ class DatasetSpec:
         values, and the mid-range value of each random geometry axis (the group's nominal
         assembly; each sample's own value is its label, `lane_geometry_keys`)."""
         lab = self.labels([g])
-        return {k: _mid(getattr(self, k)) if isinstance(getattr(self, k), RandomAxis) else lab[k][0].item()
+        return {k: _mid(getattr(self, k)) if k in self.lane_geometry_keys else lab[k][0].item()
                 for k in self.geometry_keys}
 
     @property
     def lane_geometry_keys(self) -> tuple:
-        """The geometry axes drawn per sample (random: one assembly per sample, `lanes`)."""
-        return tuple(k for k in self.geometry_keys if isinstance(getattr(self, k), RandomAxis))
+        """The continuous geometry axes drawn per sample (module, helix angle, face width:
+        one assembly per sample, `lanes`)."""
+        return tuple(k for k in self.geometry_keys
+                     if isinstance(getattr(self, k), RandomAxis) and not GEOMETRY_AXES[k][3])
+
+    @property
+    def random_teeth_keys(self) -> tuple:
+        """The teeth counts drawn per sample (each drawn count is an assembly of its own, run
+        on its own solver: `runner.simulate_samples` splits a block by them)."""
+        return tuple(k for k in self.geometry_keys if isinstance(getattr(self, k), RandomAxis) and GEOMETRY_AXES[k][3])
 
     @property
     def random_axes(self) -> tuple:
@@ -402,10 +411,10 @@ def _geometry_axes(s: DatasetSpec, presets) -> dict:
     v = {}
     for k, (lo, hi, lo_open, integer, unit) in GEOMETRY_AXES.items():
         x = getattr(s, k)
-        if isinstance(x, (dict, RandomAxis)) and integer:
-            raise ValueError(f"{k}: a teeth count takes grid values only (it sets array shapes: the per-tooth "
-                             f"errors, the hunting period, the solver's plan); give a list")
         v[k] = None if x is None else _values_or_axis(k, x, lo, hi, lo_open=lo_open, unit=unit, integer=integer)
+        if isinstance(v[k], RandomAxis) and integer and len(_values(v[k])) > MAX_TEETH_VALUES:
+            raise ValueError(f"{k}: a random teeth count takes at most {MAX_TEETH_VALUES} values (each is an "
+                             f"assembly and a compiled solver of its own), got {len(_values(v[k]))}")
     for p in presets:
         for geo in geometries(v):
             _train(p, geo)
@@ -419,8 +428,16 @@ def geometries(v) -> list:
     import itertools
 
     keys = [k for k in GEOMETRY_AXES if v.get(k) is not None]
-    vals = [(v[k].bounds[0], _mid(v[k]), v[k].bounds[1]) if isinstance(v[k], RandomAxis) else v[k] for k in keys]
+    vals = [(_values(v[k]) if GEOMETRY_AXES[k][3] else (v[k].bounds[0], _mid(v[k]), v[k].bounds[1]))
+            if isinstance(v[k], RandomAxis) else v[k] for k in keys]
     return [dict(zip(keys, c)) for c in itertools.product(*vals)]
+
+
+def _values(ax: RandomAxis) -> tuple:
+    """Every value an integer axis (dist choice or integer) can take."""
+    if ax.dist == "choice":
+        return tuple(int(x) for x in ax.values)
+    return tuple(range(int(ax.low), int(ax.high) + 1))
 
 
 def _mid(ax: RandomAxis) -> float:
@@ -576,7 +593,7 @@ def _check_lane_geometry(s: DatasetSpec) -> None:
                              f"the group's nominal geometry); give grid values")
     grid = {k: getattr(s, k) for k in GEOMETRY_AXES}
     for p in s.presets:
-        for geo in geometries({k: v for k, v in grid.items() if not isinstance(v, RandomAxis)}):
+        for geo in geometries({k: v for k, v in grid.items() if k not in keys}):
             nominal = dict(geo, **{k: _mid(grid[k]) for k in keys})
             n0 = jump_count(_train(p, nominal).stages[0])
             for corner in geometries(dict(grid, **{k: [v] for k, v in geo.items()})):
