@@ -205,19 +205,19 @@ def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
 # ---------------------------------------------------------------------- rig per lane
 def _lane_systems(spec, sim, solver, entry, L, keys):
     """Per-lane assemblies, host side: (systems stacked over the lanes, the first mesh's
-    `BatchedGMS` or None, the first stage's profile-error force as a batched
-    `PeriodicForce` or None). Each lane's train is the group's with the lane's rig
-    stiffnesses and random geometry, assembled as `Simulator` does (with the group's fault),
-    damped with the lane's zeta if the spec has it, and for the modal solver with its modes
-    aligned to the solver's (`ModalSolver.aligned`). With random geometry each lane also
-    gets its own GMS table and its own profile-error draw (`Simulator.draw_excitations` of
-    its geometry and grade, the lane's key), tabulated over the hunting period (N_TABLE
-    points per mesh) so that every lane has the same shapes."""
+    `BatchedGMS` or None, the first stage's profile-error excitation, batched, or None).
+    Each lane's train is the group's with the lane's rig stiffnesses and random geometry,
+    assembled as `Simulator` does (`assemble` with the group's fault; the propagators that
+    ETDRK4 needs are computed per lane under vmap by `Simulator.with_system`), damped with
+    the lane's zeta if the spec has it, and for the modal solver with its modes aligned to
+    the solver's (`ModalSolver.aligned`). With random geometry each lane also gets its own
+    GMS table and its own profile-error draw (`train_excitations` of its geometry and
+    grade, the lane's key; `_lane_forces`)."""
     import dataclasses
 
-    from ..dynamics.assembly import with_damping
+    from ..dynamics.assembly import _stage_faults, assemble, with_damping
     from ..dynamics.modal import BatchedGMS
-    from ..dynamics.simulate import Simulator
+    from ..dynamics.simulate import train_excitations
     from ..mesh.deviations import ProfileErrorSpec
     from ..mesh.modulation import _stage_lookup
     from .spec import _train
@@ -235,10 +235,8 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
         if geo_keys:
             train = _train(L["preset"][i], dict(group, **{k: float(L[k][i]) for k in geo_keys}))
         rig = sim.train.rig.replace(**{k: float(L[k][i]) for k in RIG_KEYS if k in L})
-        lane = Simulator(dataclasses.replace(train, rig=rig), fs_hz=sim.fs_hz, duration_s=spec.duration_s,
-                         settle_s=sim.settle_s, channels=spec.channels, faults=None if fault is None else [fault],
-                         oversample=spec.oversample or 1)
-        system = lane.system
+        train = dataclasses.replace(train, rig=rig)
+        system = assemble(train, faults=_stage_faults(train, None if fault is None else [fault]))  # as Simulator
         if "zeta" in L:
             system = with_damping(system, rig, float(L["zeta"][i]))
         if spec.solver == "modal":
@@ -246,7 +244,8 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
         systems.append(system)
         if geo_keys:
             tables.append(np.asarray(system.meshes[0].gms))
-            e = lane.draw_excitations(keys[i:i + 1], ProfileErrorSpec(grade=int(L["grade"][i]), source=spec.source))
+            e = train_excitations(train, keys[i:i + 1], ProfileErrorSpec(grade=int(L["grade"][i]), source=spec.source),
+                                  stages=(0,))
             forces.append(None if e is None else e[0])
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *systems)
     if not geo_keys:

@@ -286,21 +286,7 @@ class Simulator(eqx.Module):
         """Batched excitations (one per stage, leading axis = draws) for typed keys (B,);
         stage j uses `gearjax.random.stage_keys(keys, j)`. None when the spec is ideal. The
         deviation conventions are the spec's, or (spec.conventions None) the stage's."""
-        from ..mesh.deviations import ProfileErrorSpec
-        from ..mesh.excitation import draw_excitations, quadrature_for
-
-        if not isinstance(spec, ProfileErrorSpec):
-            raise ValueError(f"spec must be a ProfileErrorSpec (ProfileErrorSpec.ideal() for ideal gears), "
-                             f"got {type(spec).__name__}")
-        if spec.is_ideal:
-            return None
-        out = []
-        for j, st in enumerate(self.train.stages):
-            spec_j = spec if spec.conventions is not None else dataclasses.replace(spec, conventions=st.deviations)
-            q = _quadrature(st.geometry, st.gms, spec.n_profile, spec_j.conventions)
-            exc = draw_excitations(stage_keys(keys, j), st.geometry, spec_j, st.gms, quad=q)
-            out.append(exc if self.n_per_mesh is None else _tabulate(exc, self.n_per_mesh))
-        return tuple(out)
+        return train_excitations(self.train, keys, spec, self.n_per_mesh)
 
     # ---------------------------------------------------------------- core (pure)
     def __call__(self, speed_rps, load_nm, excitations=None):
@@ -415,6 +401,28 @@ class Simulator(eqx.Module):
     def check_memory(self, draws: int, batch: Optional[int] = None) -> None:
         """Refuse a request whose signals cannot fit in memory (before any computation)."""
         check_request_memory(self.system.n, self.n_out_fine, len(self.channel_names), draws, batch)
+
+
+def train_excitations(train: TrainConfig, keys, spec, n_per_mesh: Optional[int] = None, stages=None):
+    """`Simulator.draw_excitations` of a train (no Simulator needed): one batched excitation
+    per stage (or per stage index in `stages`), stage j from `stage_keys(keys, j)`, tabulated
+    at n_per_mesh points per mesh if given; None for an ideal spec."""
+    from ..mesh.deviations import ProfileErrorSpec
+    from ..mesh.excitation import draw_excitations
+
+    if not isinstance(spec, ProfileErrorSpec):
+        raise ValueError(f"spec must be a ProfileErrorSpec (ProfileErrorSpec.ideal() for ideal gears), "
+                         f"got {type(spec).__name__}")
+    if spec.is_ideal:
+        return None
+    out = []
+    for j in (range(len(train.stages)) if stages is None else stages):
+        st = train.stages[j]
+        spec_j = spec if spec.conventions is not None else dataclasses.replace(spec, conventions=st.deviations)
+        q = _quadrature(st.geometry, st.gms, spec.n_profile, spec_j.conventions)
+        exc = draw_excitations(stage_keys(keys, j), st.geometry, spec_j, st.gms, quad=q)
+        out.append(exc if n_per_mesh is None else _tabulate(exc, n_per_mesh))
+    return tuple(out)
 
 
 def _fault_force(stage, faults, n_phase: int):
