@@ -305,8 +305,11 @@ def test_gradients_match_finite_differences():
         y = jax.vmap(lambda ee: damped(40.0, 10.0, ee))(e)[:, 0]
         return jnp.mean(jnp.std(y, axis=-1))
 
-    f = jax.jit(rms)
-    gz, gs = jax.jit(jax.grad(rms, argnums=(0, 1)))(0.05, 1.0)
+    # one compiled program for both (value_and_grad's value is rms itself): a separate
+    # forward program only added its compile
+    vg = jax.jit(jax.value_and_grad(rms, argnums=(0, 1)))
+    f = lambda zeta, scale: vg(zeta, scale)[0]
+    gz, gs = vg(0.05, 1.0)[1]
     fdz = richardson(lambda d: f(0.05 + d, 1.0), 6e-4)
     fds = richardson(lambda d: f(0.05, 1.0 + d), 2e-3)
     assert float(gz) == pytest.approx(float(fdz), rel=1e-4)

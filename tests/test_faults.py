@@ -238,8 +238,11 @@ def _rms_fn(fault, field, scale):
 ])
 def test_severity_gradient_matches_finite_differences(fault, field):
     fn = _rms_fn(fault, field, 1.0)
-    rms, grad = jax.jit(fn), jax.jit(jax.grad(fn))     # one compiled program each (FD needs the same rounding)
-    g_ad = float(grad(0.0))
+    # one compiled program for the values and the gradient (FD needs the same rounding;
+    # value_and_grad's value is fn itself, and a separate forward program only added its compile)
+    vg = jax.jit(jax.value_and_grad(fn))
+    rms = lambda s: vg(s)[0]
+    g_ad = float(vg(0.0)[1])
     e = 1e-4                                            # relative size step (measured: FD converged to 2e-5)
     g_fd = (float(rms(e)) - float(rms(-e))) / (2 * e)
     assert abs(g_ad) > 1e-6 * float(rms(0.0))          # the size matters
@@ -328,6 +331,8 @@ def test_root_crack_lowers_the_single_pair_stiffness_monotonically():
     assert np.all(drops > 0) and np.all(np.diff(drops, axis=0) > 0)
     # the gear's contact starts at its tip (tau = 0): the crack matters most there
     assert drops[-1][0] > drops[-1][-1]
+    # the same 4 strips as above (their depths, 0.69-1.81 mm, lie between the end depths; a
+    # front ignoring depth_end_mm would give drops[0] exactly): no second set of programs
     lin = np.asarray(F.faulty_gms_at(cfg, [F.RootCrack(depth_mm=0.5, angle_deg=45.0, depth_end_mm=2.0)], tau, opts,
-                                     n_strips=16)[0])
+                                     n_strips=4)[0])
     assert np.all(h - lin > drops[0]) and np.all(h - lin < drops[2])
