@@ -37,7 +37,8 @@ from ..mesh.stiffness import default_n_pairs, gms_cycle, n_slices_for, stiffness
 from .._interp import periodic_interp
 from .train import WHEEL_DOFS, RigConfig, TrainConfig
 
-__all__ = ["System", "MeshData", "assemble", "natural_frequencies", "modal_basis", "with_damping"]
+__all__ = ["System", "MeshData", "assemble", "natural_frequencies", "modal_basis", "with_damping",
+           "with_rig_stiffness", "bearing_patterns", "BEARING_STIFFNESSES"]
 
 
 class MeshData(eqx.Module):
@@ -216,10 +217,9 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None) -> 
         m, J, I = float(wp.mass), float(wp.polar_inertia), float(wp.tilt_inertia)
         for d, v in zip(WHEEL_DOFS, (m, m, m, J, I, I)):
             mass[ix(d, w)] = v
-        for d in ("x", "y", "z"):
-            K0[ix(d, w), ix(d, w)] += rig.bearing_stiffness_n_per_m
-        for d in ("phi", "psi"):
-            K0[ix(d, w), ix(d, w)] += rig.tilt_stiffness_nm_per_rad
+    pats = bearing_patterns(train)
+    for name in BEARING_STIFFNESSES:
+        K0 += getattr(rig, name) * pats[name]
     bdof = names.index("theta_brake")
     mass[bdof] = rig.brake_inertia_kgm2
     # --- shafts: G of the first stage's material
@@ -282,6 +282,44 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None) -> 
                   meshes=tuple(meshes), motor_dof=pin, motor_k=jnp.asarray(k_in), brake_dof=bdof,
                   dof_names=names, wheel_names=train.wheel_names, speed_ratio=jnp.asarray(ratio))
     return with_damping(sys_, rig, zeta)
+
+
+#: the rig's bearing stiffnesses, on which K0 depends linearly (`bearing_patterns`)
+BEARING_STIFFNESSES = ("bearing_stiffness_n_per_m", "tilt_stiffness_nm_per_rad")
+
+
+def bearing_patterns(train: TrainConfig) -> dict:
+    """K0 per unit of each bearing stiffness (n, n): every wheel's bearing holds x, y, z
+    (`bearing_stiffness_n_per_m` [N/m]) and the tilts phi, psi (`tilt_stiffness_nm_per_rad`
+    [N m/rad]), so K0 = K_shafts + k_b P_b + k_t P_t."""
+    names = train.dof_names
+    out = {k: np.zeros((len(names), len(names))) for k in BEARING_STIFFNESSES}
+    for w in train.wheel_names:
+        for k, dofs in zip(BEARING_STIFFNESSES, (("x", "y", "z"), ("phi", "psi"))):
+            for d in dofs:
+                i = names.index(f"{d}_{w}")
+                out[k][i, i] = 1.0
+    return out
+
+
+def with_rig_stiffness(system: System, train: TrainConfig, zeta=None, **stiffness) -> System:
+    """The assembled `system` of `train` with other bearing stiffnesses (traceable: exact
+    gradients): K0 + sum_k (s_k - rig's s_k) P_k (`bearing_patterns`, K0 is linear in
+    them), then the modes and the damping recomputed (`with_damping` with the rig's
+    damping, or zeta). stiffness: `bearing_stiffness_n_per_m` [N/m] and/or
+    `tilt_stiffness_nm_per_rad` [N m/rad]. Crowned meshes are refused (their static
+    force per N m depends on K0 and is a host value)."""
+    for k in stiffness:
+        if k not in BEARING_STIFFNESSES:
+            raise ValueError(f"{k}: not a bearing stiffness; valid: {', '.join(BEARING_STIFFNESSES)}")
+    if any(m.crown is not None for m in system.meshes):
+        raise ValueError("with_rig_stiffness: a crowned mesh's loaded GMS depends on K0 on the host; "
+                         "assemble the train with its RigConfig instead")
+    pats = bearing_patterns(train)
+    K0 = system.K0
+    for k, v in stiffness.items():
+        K0 = K0 + (jnp.asarray(v, jnp.float64) - getattr(train.rig, k)) * jnp.asarray(pats[k])
+    return with_damping(eqx.tree_at(lambda s: s.K0, system, K0), train.rig, zeta)
 
 
 def _stage_faults(train: TrainConfig, faults) -> tuple:

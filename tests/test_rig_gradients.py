@@ -1,0 +1,66 @@
+"""Rig stiffnesses as traced parameters (issue 17 item 1, rig class): `with_rig_stiffness`
+equals a fresh assembly of the train with that rig, and the vibration's gradient with
+respect to the bearing and tilt stiffnesses through the assembly, the modes, the
+propagators and the ETDRK4 solve equals central finite differences to 1e-4."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from _fd import richardson
+from gearjax.dynamics.assembly import assemble, with_rig_stiffness
+from gearjax.dynamics.simulate import Simulator
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.presets import get_train
+from gearjax.random import draw_keys
+
+
+def test_traced_rig_equals_a_fresh_assembly():
+    train = get_train("khk")
+    kb, kt = 4.0e8, 3.0e7
+    got = with_rig_stiffness(assemble(train), train, bearing_stiffness_n_per_m=kb, tilt_stiffness_nm_per_rad=kt)
+    rig = train.rig.replace(bearing_stiffness_n_per_m=kb, tilt_stiffness_nm_per_rad=kt)
+    want = assemble(dataclasses.replace(train, rig=rig))
+    scale = float(jnp.max(jnp.abs(want.K0)))
+    assert float(jnp.max(jnp.abs(got.K0 - want.K0))) <= 1e-12 * scale
+    np.testing.assert_allclose(np.asarray(got.modal_omega), np.asarray(want.modal_omega), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(got.C), np.asarray(want.C), rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(want.C))))
+    # the stiffnesses matter: the bearing modes moved by more than 10 %
+    base = assemble(train)
+    assert float(jnp.max(jnp.abs(got.modal_omega / base.modal_omega - 1.0))) > 0.1
+    with pytest.raises(ValueError, match="shaft_radius_mm: not a bearing stiffness"):
+        with_rig_stiffness(base, train, shaft_radius_mm=10.0)
+
+
+def test_gradients_in_bearing_and_tilt_stiffness_match_finite_differences():
+    """d RMS / d log k (bearing, tilt) of the vertical acceleration, 2 draws of DIN 7 on
+    khk (helical: the mesh force's axial part tilts the wheels, so the tilt stiffness
+    matters; on a spur pair, loaded evenly over the face, it does not), through
+    `Simulator.with_system` (propagators recomputed per value). The tilt stiffness is
+    taken at 3e6 N m/rad, where the tilt modes lie in the mesh band (about 0.2 relative
+    change of RMS per unit of log k): at the rig's 1e8 the vertical RMS moves 1.2e-4 per
+    unit of log k, and its gradient (AD -3.087e-4, FD -3.080e-4) sits at the solver's
+    round-off floor (~3e-7 of the RMS), below what a 1e-4 comparison can resolve."""
+    train = get_train("khk")
+    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal")
+    exc = sim.draw_excitations(draw_keys(3, np.arange(2)), ProfileErrorSpec(grade=7))
+    kb0, kt0 = train.rig.bearing_stiffness_n_per_m, 3e6
+
+    def rms(log_kb, log_kt):
+        system = with_rig_stiffness(sim.system, train, bearing_stiffness_n_per_m=kb0 * jnp.exp(log_kb),
+                                    tilt_stiffness_nm_per_rad=kt0 * jnp.exp(log_kt))
+        s = sim.with_system(system)
+        y = jax.vmap(lambda e: s(40.0, 10.0, e))(exc)[:, 0]
+        return jnp.mean(jnp.std(y, axis=-1))
+
+    vg = jax.jit(jax.value_and_grad(rms, argnums=(0, 1)))
+    f = lambda a, b: vg(a, b)[0]      # noqa: E731
+    (gb, gt) = vg(0.0, 0.0)[1]
+    fdb = richardson(lambda d: f(d, 0.0), 2e-3)
+    fdt = richardson(lambda d: f(0.0, d), 2e-3)
+    assert float(gb) == pytest.approx(float(fdb), rel=1e-4)
+    assert float(gt) == pytest.approx(float(fdt), rel=1e-4)
+    for g in (gb, gt):                                      # both matter to the vertical acceleration
+        assert abs(float(g)) > 1e-3 * float(f(0.0, 0.0))
