@@ -71,8 +71,12 @@ def c4(ref, work, spec_path):
 
 @pytest.fixture(scope="module")
 def jax_cache(work):
-    """Environment for child processes: a shared persistent compilation cache."""
-    return dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(work / "jaxcache"),
+    """Environment for child processes: a shared persistent compilation cache. When this
+    process has one (conftest), the children share it: they then read back the programs the
+    in-process reference store compiled instead of compiling them again (the same spec, the
+    same solver: the same programs)."""
+    cache = jax.config.jax_compilation_cache_dir or str(work / "jaxcache")
+    return dict(os.environ, JAX_COMPILATION_CACHE_DIR=cache,
                 JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
                 PYTHONPATH=str(ROOT))
 

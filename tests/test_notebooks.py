@@ -31,7 +31,12 @@ NOTEBOOKS = rp.notebook_paths()
 
 @pytest.fixture(scope="session")
 def jax_cache(tmp_path_factory):
-    return tmp_path_factory.mktemp("jax_cache")
+    """The kernels' persistent compilation cache: the test processes' one when they have
+    one (conftest; shared by every pytest-xdist worker, so a notebook reads back what
+    another notebook or a test module compiled), else one for this session."""
+    import jax
+
+    return jax.config.jax_compilation_cache_dir or tmp_path_factory.mktemp("jax_cache")
 
 
 def _numbers(pattern, text):
