@@ -31,7 +31,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..mesh.geometry import GearPairConfig
 from ..mesh.crowning import CrownedMesh, crowned_mesh, loaded_mesh
 from ..mesh.stiffness import default_n_pairs, gms_cycle, n_slices_for, stiffness_table
 from .._interp import periodic_interp
@@ -149,46 +148,28 @@ def natural_frequencies(M, K):
     return w / (2 * jnp.pi), Phi
 
 
-def _mesh_vectors(names, p: str, g: str, pair_cfg: GearPairConfig, sense: float = 1.0):
-    """h0, h1 (model docstring) for driver p and driven g.
+def mesh_vectors(names, p: str, g: str, pair, sense: float = 1.0):
+    """h0, h1 (module docstring) for driver p and driven g of a runtime `GearPair`
+    (traceable in its geometry).
 
     sense = -1: the driver turns the other way (second stage of a two-stage train). The
     mesh is then the mirror image across the line of centres (y, theta and phi change
     sign) with the same helix hand (so the axial thrust reverses: the sin(b_b) terms
     change sign): the compression stays positive under load."""
-    pair = pair_cfg.to_runtime()
-    a = float(pair.alpha_t)
-    bb = float(pair.beta_b)
+    a, bb = pair.alpha_t, pair.beta_b
     wp, wg = pair.wheel("pinion"), pair.wheel("gear")
-    Rbp, Rbg, Rpp, Rpg = (float(v) for v in (wp.r_base, wg.r_base, wp.r_pitch, wg.r_pitch))
-    n = len(names)
-    h0 = np.zeros(n)
-    h1 = np.zeros(n)
-    ix = lambda d, w: names.index(f"{d}_{w}")
-    cb, sb, ca, sa = math.cos(bb), math.sin(bb), math.cos(a), math.sin(a)
-    h0[ix("x", g)] += cb * sa
-    h0[ix("x", p)] -= cb * sa
-    h0[ix("y", g)] += cb * ca
-    h0[ix("y", p)] -= cb * ca
-    h0[ix("theta", g)] += cb * Rbg
-    h0[ix("theta", p)] += cb * Rbp
-    h0[ix("z", g)] += sb
-    h0[ix("z", p)] -= sb
-    h0[ix("psi", g)] += sb * Rpg
-    h0[ix("psi", p)] += sb * Rpp
-    h1[ix("phi", g)] -= cb * ca
-    h1[ix("phi", p)] += cb * ca
-    h1[ix("psi", g)] += cb * sa
-    h1[ix("psi", p)] -= cb * sa
-    if sense < 0:
-        for w in (p, g):
-            for d in ("y", "theta", "phi"):
-                h0[ix(d, w)] *= -1.0
-                h1[ix(d, w)] *= -1.0
-            h0[ix("z", w)] *= -1.0
-        h0[ix("psi", g)] -= 2 * sb * Rpg      # flip only the axial (sin b_b) part of psi
-        h0[ix("psi", p)] -= 2 * sb * Rpp
-    return h0, h1
+    cb, sb, ca, sa = jnp.cos(bb), jnp.sin(bb), jnp.cos(a), jnp.sin(a)
+    m = -1.0 if sense < 0 else 1.0            # the mirrored entries
+    h0 = {("x", g): cb * sa, ("x", p): -cb * sa, ("y", g): m * cb * ca, ("y", p): -m * cb * ca,
+          ("theta", g): m * cb * wg.r_base, ("theta", p): m * cb * wp.r_base, ("z", g): m * sb, ("z", p): -m * sb,
+          ("psi", g): m * sb * wg.r_pitch, ("psi", p): m * sb * wp.r_pitch}
+    h1 = {("phi", g): -m * cb * ca, ("phi", p): m * cb * ca, ("psi", g): cb * sa, ("psi", p): -cb * sa}
+
+    def vec(entries):
+        idx = np.array([names.index(f"{d}_{w}") for d, w in entries])
+        return jnp.zeros(len(names), jnp.float64).at[idx].add(jnp.stack([jnp.asarray(v, jnp.float64)
+                                                                          for v in entries.values()]))
+    return vec(h0), vec(h1)
 
 
 def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None) -> System:
@@ -256,7 +237,7 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None) -> 
     # --- meshes
     meshes = []
     for (p, g), st in zip(train.mesh_wheels(), train.stages):
-        h0, h1 = _mesh_vectors(names, p, g, st.geometry, float(np.sign(ratio[ix("theta", p)])))
+        h0, h1 = mesh_vectors(names, p, g, st.geometry.to_runtime(), float(np.sign(ratio[ix("theta", p)])))
         n_periods = 1
         if faults[len(meshes)]:
             from ..mesh.faults import faulty_gms

@@ -158,7 +158,7 @@ def eccentricity_excitation(train, eccentricity: Eccentricity, stage: int = 0, *
     n_phase: GMS points per mesh period (the Simulator's default 512); lookup: default
     the stage's deviation conventions' excitation phase (so that it adds to the stage's
     profile-error excitation; "nominal" on `bgu_spur_17_38`, as the group's model)."""
-    from ..dynamics.assembly import _mesh_vectors
+    from ..dynamics.assembly import mesh_vectors
     from .stiffness import gms_cycle
 
     if not isinstance(eccentricity, Eccentricity):
@@ -168,7 +168,7 @@ def eccentricity_excitation(train, eccentricity: Eccentricity, stage: int = 0, *
     lookup = _stage_lookup(st) if lookup is None else _checks.choice("lookup", lookup, ("mesh", "nominal"))
     p, g = train.mesh_wheels()[stage]
     sense = 1.0 if stage == 0 else -1.0          # the driver's sense of rotation (assembly.assemble)
-    h0, _ = _mesh_vectors(train.dof_names, p, g, st.geometry, sense)
+    h0, _ = mesh_vectors(train.dof_names, p, g, st.geometry.to_runtime(), sense)
     names = train.dof_names
     hx = np.array([h0[names.index(f"x_{p}")], h0[names.index(f"x_{g}")]])
     hy = np.array([h0[names.index(f"y_{p}")], h0[names.index(f"y_{g}")]])

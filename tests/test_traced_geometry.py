@@ -1,0 +1,93 @@
+"""A stage's geometry as traced parameters (issue 17 item 1, geometry class): the traced
+system and excitation equal a fresh assembly of the train with that geometry, and the
+gradients with respect to module, helix angle, face width, pressure angle and tip relief
+through the GMS, the assembly and the modes equal central finite differences to 1e-4."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from _fd import richardson
+from gearjax.dynamics.assembly import assemble
+from gearjax.dynamics.simulate import Simulator
+from gearjax.dynamics.traced_geometry import GEOMETRY_PARAMS, geometry_excitations, with_geometry
+from gearjax.mesh.deviations import ProfileErrorSpec
+from gearjax.mesh.stiffness import GMSOptions, gms_method
+from gearjax.presets import get_train
+from gearjax.random import draw_keys
+
+VALUES = dict(module_mm=2.2, helix_angle_deg=19.0, face_width_mm=23.0, pressure_angle_deg=21.0,
+              tip_relief_length_mm=1.2, tip_relief_depth_um=12.0)
+
+
+def _rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def test_traced_geometry_equals_a_fresh_assembly():
+    train = get_train("khk", tip_relief=True)
+    got = with_geometry(assemble(train), train, **VALUES)
+    want = assemble(get_train("khk", tip_relief=True, **VALUES))
+    for f in ("mass", "K0", "modal_omega", "C"):
+        assert _rel(getattr(got, f), getattr(want, f)) <= 1e-6, f
+    for f in ("h0", "h1", "ez2", "gms"):
+        assert _rel(getattr(got.meshes[0], f), getattr(want.meshes[0], f)) <= 1e-6, f
+    assert _rel(got.meshes[0].gms, assemble(train).meshes[0].gms) > 0.05      # the geometry matters
+    keys = draw_keys(3, [0, 1])
+    spec = ProfileErrorSpec(grade=7)
+    e1 = geometry_excitations(train, keys, spec, **VALUES)
+    e2 = Simulator(get_train("khk", tip_relief=True, **VALUES), fs_hz=40_000.0, duration_s=0.01).draw_excitations(
+        keys, spec)[0]
+    tau = jnp.linspace(0.0, 39.9, 1001)
+    force = lambda e: jax.vmap(lambda x: x.force(tau))(e)     # noqa: E731
+    assert _rel(force(e1), force(e2)) <= 1e-6
+
+
+def test_bad_traced_geometry():
+    train = get_train("khk")
+    with pytest.raises(ValueError, match="teeth_pinion: not a traced geometry parameter"):
+        with_geometry(assemble(train), train, teeth_pinion=18)
+    with pytest.raises(ValueError, match="tip_relief is off"):
+        with_geometry(assemble(train), train, tip_relief_depth_um=10.0)
+    paper = get_train("khk", gms=GMSOptions(method=gms_method("paper", 500.0)))
+    with pytest.raises(ValueError, match="geometry gradients need mode 'smooth'"):
+        with_geometry(assemble(paper), paper, module_mm=2.1)
+
+
+def test_geometry_gradients_through_gms_assembly_and_modes():
+    """F(u) = log sum of the squared natural frequencies + log ||C|| (the modal damping
+    matrix: the mode shapes) + log mean GMS + log static compression under 10 N m, each parameter at
+    nominal x (1 + u): AD = Richardson central differences to 1e-4. The step is 1e-4 (the
+    tip relief's 1e-3: F moves only ~1.6e-5 per unit of u there, and at 1e-4 the mode
+    shapes' round-off, ~1e-14 of ||C||, is 3e-4 of that slope): the GMS table is sampled at fixed phases, and a contact
+    boundary crossing a sample is a kink of the sampled function every ~1/512 of a mesh,
+    which steps of 2e-3 straddle (mean GMS: AD -0.496829 = FD(1e-4), FD(2e-3) -0.496597).
+    The profile-error force is left out: its piecewise-linear tables (lam grid, phase
+    table) have kinks at their own spacing and FD does not converge (AD -1.035629, FD
+    -1.033031 at 1e-4, -1.035904 at 2e-5 for the module), though its AD is traced
+    through (`geometry_excitations`). (A mean log frequency is no good either: the lowest
+    eigenvalues carry ~7e-10 relative round-off, as large as the tip relief's effect on
+    them over a 1e-4 step.)"""
+    train = get_train("khk", tip_relief=True)
+    cfg = train.stages[0].geometry
+    names = list(GEOMETRY_PARAMS)
+    nom = {k: getattr(cfg, k) for k in names}
+    base = assemble(train)
+
+    def feature(u):
+        vals = {k: nom[k] * (1.0 + u[i]) for i, k in enumerate(names)}
+        s = with_geometry(base, train, **vals)
+        m = s.meshes[0]
+        F = jnp.zeros(s.n).at[s.brake_dof].set(-jnp.sign(s.speed_ratio[s.brake_dof]) * 10.0)
+        x = jnp.linalg.solve(s.K_mean(), F)
+        return (jnp.log(jnp.sum(s.modal_omega ** 2)) + jnp.log(jnp.linalg.norm(s.C)) + jnp.log(jnp.mean(m.gms))
+                + jnp.log(jnp.abs(m.h0 @ x)))
+
+    g = jax.jit(jax.grad(feature))(jnp.zeros(len(names)))
+    f = jax.jit(feature)
+    for i, k in enumerate(names):
+        e = np.eye(len(names))[i]
+        fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 1e-3 if k.startswith("tip_relief") else 1e-4)
+        assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
+        assert abs(fd) > 1e-5, k                         # every parameter moves the features
