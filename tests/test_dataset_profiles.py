@@ -1,5 +1,6 @@
 """Speed and load profiles and the rig's stiffnesses as dataset axes (issue 16 items 5-6):
-each sample equals the Simulator (or ModalSolver) built independently for its labels,
+each sample equals the Simulator built independently for its labels (the modal solver's
+rig path: tests/test_dataset_rig_geometry.py),
 the shaft follows the drawn run-up, the sample order and chunking change no bit, and bad
 keys are errors naming the key."""
 import dataclasses
@@ -79,47 +80,6 @@ def test_profile_and_rig_axes_equal_the_simulator_of_each_sample():
         got = y[i, 1].reshape(10, -1).mean(-1)
         assert np.max(np.abs(got / n_in - 1.0)) < 0.01, got / n_in
         assert n_in[-1] > 1.5 * n_in[0]                     # a run-up indeed
-
-
-def test_rig_axis_with_damping_equals_its_own_modal_solver():
-    """Modal solver: per-sample bearing stiffness (random) and zeta give each sample the
-    result of a ModalSolver built on a Simulator of that rig (modes aligned per lane)."""
-    import gearjax.datasets as D
-    from gearjax.dynamics.modal import ModalSolver
-    from gearjax.dynamics.simulate import Simulator
-    from gearjax.mesh.deviations import ProfileErrorSpec
-    from gearjax.presets import get_train
-    from gearjax.random import draw_keys
-
-    text = """
-presets = ["khk"]
-speeds_rps = [20.0]
-loads_nm = [10.0]
-grades = [7]
-draws = 2
-duration_s = 0.02
-settle_s = 0.01
-fs_hz = 20000.0
-channels = ["vertical", "mesh_force_0"]
-seed = 3
-bearing_stiffness_n_per_m = {dist = "log-uniform", low = 5e7, high = 1e9}
-zeta = [0.03]
-[advanced]
-vmap_width = 2
-"""
-    spec = D.DatasetSpec.from_toml(text)
-    lab = spec.labels()
-    y, valid = D.simulate_samples(spec, [0, 1])
-    assert valid.all()
-    train = get_train("khk")
-    for i in range(2):
-        rig = train.rig.replace(bearing_stiffness_n_per_m=float(lab["bearing_stiffness_n_per_m"][i]), zeta=0.03)
-        sim = Simulator(dataclasses.replace(train, rig=rig), fs_hz=20000.0, duration_s=0.02, settle_s=0.01,
-                        channels=["vertical", "mesh_force_0"])
-        exc = sim.draw_excitations(draw_keys(3, [i]), ProfileErrorSpec(grade=7))
-        ref = np.asarray(ModalSolver(sim, max_speed_rps=100.0).run_batch([20.0], [10.0], exc))[0]
-        rel = np.sqrt(np.mean((y[i] - ref) ** 2, axis=-1) / np.mean(ref**2, axis=-1))
-        assert np.all(rel < 1e-6), rel
 
 
 BAD = [

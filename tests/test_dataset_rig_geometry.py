@@ -21,15 +21,17 @@ module_mm = {dist = "uniform", low = 1.8, high = 2.5}
 helix_angle_deg = {dist = "uniform", low = 15.0, high = 25.0}
 face_width_mm = {dist = "uniform", low = 15.0, high = 25.0}
 zeta = [0.04]
+bearing_stiffness_n_per_m = {dist = "log-uniform", low = 1e8, high = 5e8}
 [advanced]
 vmap_width = 2
 """
 
 
 def test_random_geometry_samples_equal_their_own_modal_solver():
-    """khk with the gear's teeth, module, helix angle and face width drawn per sample (and
-    modal damping), the two samples of one block with different teeth counts: each sample
-    equals ModalSolver(Simulator(get_train("khk", **geometry))) for its key; the nominal
+    """khk with the gear's teeth, module, helix angle, face width and the bearing stiffness
+    drawn per sample (and modal damping), the two samples of one block with different teeth
+    counts: each sample equals ModalSolver(Simulator(get_train("khk", **geometry) with its
+    rig)) for its key (modes aligned per lane, `ModalSolver.aligned`); the nominal
     assembly is the sample's teeth count with the mid-range continuous geometry; a sample
     computed alone is bit-identical."""
     import dataclasses
@@ -47,7 +49,8 @@ def test_random_geometry_samples_equal_their_own_modal_solver():
     lab = spec.labels()
     assert list(lab["teeth_gear"]) == [38, 40]
     assert spec.geometry_of(1) == {"module_mm": 2.15, "teeth_gear": 40, "helix_angle_deg": 20.0, "face_width_mm": 20.0}
-    assert spec.group_size == 2 and spec.random_axes == ("module_mm", "teeth_gear", "helix_angle_deg", "face_width_mm")
+    assert spec.group_size == 2 and spec.random_axes == ("module_mm", "teeth_gear", "helix_angle_deg", "face_width_mm",
+                                                        "bearing_stiffness_n_per_m")
     y, valid = D.simulate_samples(spec, [0, 1])
     assert valid.all()
     alone, _ = D.simulate_samples(spec, [1])
@@ -56,7 +59,8 @@ def test_random_geometry_samples_equal_their_own_modal_solver():
     for i in range(2):
         geo = {k: lab[k][i].item() for k in spec.geometry_keys}
         train = get_train("khk", **geo)
-        train = dataclasses.replace(train, rig=train.rig.replace(zeta=0.04))
+        rig = train.rig.replace(zeta=0.04, bearing_stiffness_n_per_m=float(lab["bearing_stiffness_n_per_m"][i]))
+        train = dataclasses.replace(train, rig=rig)
         sim = Simulator(train, fs_hz=20000.0, duration_s=0.02, settle_s=0.01, channels=["vertical", "mesh_force_0"])
         exc = sim.draw_excitations(draw_keys(7, [i]), ProfileErrorSpec(grade=7))
         ref = np.asarray(ModalSolver(sim, max_speed_rps=100.0).run_batch([20.0], [10.0], exc))[0]
