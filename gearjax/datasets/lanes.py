@@ -18,11 +18,11 @@ A block is `vmap_width` lanes (samples) of one (preset, grade, fault) group
 - speed and load profiles (`profile_axis.operating_lanes`: one profile per lane, solver
   "etdrk4");
 - rig stiffnesses (bearing, tilt) and random geometry (module, helix angle, face width):
-  one assembled system per lane, built on the host (`Simulator`'s assembly of the train
-  with the lane's `RigConfig` and geometry) and stacked; the modal solver's modes aligned
+  one assembled system per lane, built on the host (`assemble` of the train with the
+  lane's `RigConfig` and geometry, as `Simulator` does) and stacked; the modal solver's modes aligned
   to the group's (`ModalSolver.aligned`), then `with_system` per lane under vmap (ETDRK4:
   `Simulator.with_system`, its propagators per lane); random geometry also gives each lane
-  its GMS table (`BatchedGMS`) and its profile-error draw, tabulated (`_lane_systems`);
+  its GMS table (`BatchedGMS`) and its profile-error draw (`_lane_systems`, `_lane_forces`);
 - after the simulation, the measurement chain (`MeasurementChain` with one resonance, the
   lane's parameters as `ChainParams`; noise from `noise_keys(seed, [g])` with the
   channel index folded in, as `MeasurementChain.apply_to_result`).

@@ -32,8 +32,9 @@ the rig's `bearing_stiffness_n_per_m` [N/m] and `tilt_stiffness_nm_per_rad` [N m
 geometry `module_mm`, `teeth_pinion`, `teeth_gear`, `helix_angle_deg`, `face_width_mm`
 (first stage; group-level axes right after `presets`: a grid value is one assembly per
 group; module, helix angle and face width may be random, one assembly per sample,
-`gearjax.datasets.lanes`; teeth counts grid values only). A sample's random value is
-drawn from (seed, g, the key) (fault sizes: "faults[i].<field>").
+`gearjax.datasets.lanes`; a random teeth count, dist choice or integer, is one assembly
+and solver per drawn count, `runner._teeth_block`). A sample's random value is drawn from
+(seed, g, the key) (fault sizes: "faults[i].<field>").
 
 Every value is checked with `gearjax._checks` when the spec is built, and unknown keys
 are errors naming the key (TOML: https://toml.io/en/v1.0.0). No Simulator is built:
@@ -132,7 +133,9 @@ class DatasetSpec:
     the first stage of every preset (`gearjax.presets.get_train(name, **overrides)`); grid
     values make groups, each with its own Simulator and solver; module_mm,
     helix_angle_deg and face_width_mm may be random (the group's assembly at mid-range,
-    each sample its own assembly, GMS and draw: `gearjax.datasets.lanes`).
+    each sample its own assembly, GMS and draw: `gearjax.datasets.lanes`), and the teeth
+    counts (dist choice or integer, at most MAX_TEETH_VALUES values: a Simulator and
+    solver per drawn count).
     """
 
     presets: tuple
