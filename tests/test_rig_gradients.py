@@ -1,6 +1,6 @@
 """Rig stiffnesses as traced parameters (issue 17 item 1, rig class): `with_rig_stiffness`
 equals a fresh assembly of the train with that rig, and the vibration's gradient with
-respect to the bearing and tilt stiffnesses through the assembly, the modes, the
+respect to the bearing and tilt stiffnesses and the shafts' radius through the assembly, the modes, the
 propagators and the ETDRK4 solve equals central finite differences to 1e-4."""
 import dataclasses
 
@@ -30,12 +30,18 @@ def test_traced_rig_equals_a_fresh_assembly():
     # the stiffnesses matter: the bearing modes moved by more than 10 %
     base = assemble(train)
     assert float(jnp.max(jnp.abs(got.modal_omega / base.modal_omega - 1.0))) > 0.1
-    with pytest.raises(ValueError, match="shaft_radius_mm: not a bearing stiffness"):
-        with_rig_stiffness(base, train, shaft_radius_mm=10.0)
+    with pytest.raises(ValueError, match="brake_inertia_kgm2: not a bearing stiffness or shaft dimension"):
+        with_rig_stiffness(base, train, brake_inertia_kgm2=1e-3)
+    got = with_rig_stiffness(base, train, shaft_radius_mm=12.0, shaft_length_out_mm=500.0)
+    want = assemble(dataclasses.replace(train, rig=train.rig.replace(shaft_radius_mm=12.0, shaft_length_out_mm=500.0)))
+    assert float(jnp.max(jnp.abs(got.K0 - want.K0))) <= 1e-12 * float(jnp.max(jnp.abs(want.K0)))
+    assert float(got.motor_k) == pytest.approx(float(want.motor_k), rel=1e-12)
+    assert float(got.motor_k) > 2.0 * float(base.motor_k)           # (12/10)^4 = 2.07
 
 
 def test_gradients_in_bearing_and_tilt_stiffness_match_finite_differences():
-    """d RMS / d log k (bearing, tilt) of the vertical acceleration, 2 draws of DIN 7 on
+    """d RMS / d log k (bearing, tilt) and d RMS / d log r (the shafts' radius: their
+    torsional stiffness and the motor spring) of the vertical acceleration, 2 draws of DIN 7 on
     khk (helical: the mesh force's axial part tilts the wheels, so the tilt stiffness
     matters; on a spur pair, loaded evenly over the face, it does not), through
     `Simulator.with_system` (propagators recomputed per value). The tilt stiffness is
@@ -48,19 +54,20 @@ def test_gradients_in_bearing_and_tilt_stiffness_match_finite_differences():
     exc = sim.draw_excitations(draw_keys(3, np.arange(2)), ProfileErrorSpec(grade=7))
     kb0, kt0 = train.rig.bearing_stiffness_n_per_m, 3e6
 
-    def rms(log_kb, log_kt):
+    r0 = train.rig.shaft_radius_mm
+
+    def rms(log_kb, log_kt, log_r):
         system = with_rig_stiffness(sim.system, train, bearing_stiffness_n_per_m=kb0 * jnp.exp(log_kb),
-                                    tilt_stiffness_nm_per_rad=kt0 * jnp.exp(log_kt))
+                                    tilt_stiffness_nm_per_rad=kt0 * jnp.exp(log_kt),
+                                    shaft_radius_mm=r0 * jnp.exp(log_r))
         s = sim.with_system(system)
         y = jax.vmap(lambda e: s(40.0, 10.0, e))(exc)[:, 0]
         return jnp.mean(jnp.std(y, axis=-1))
 
-    vg = jax.jit(jax.value_and_grad(rms, argnums=(0, 1)))
-    f = lambda a, b: vg(a, b)[0]      # noqa: E731
-    (gb, gt) = vg(0.0, 0.0)[1]
-    fdb = richardson(lambda d: f(d, 0.0), 2e-3)
-    fdt = richardson(lambda d: f(0.0, d), 2e-3)
-    assert float(gb) == pytest.approx(float(fdb), rel=1e-4)
-    assert float(gt) == pytest.approx(float(fdt), rel=1e-4)
-    for g in (gb, gt):                                      # both matter to the vertical acceleration
-        assert abs(float(g)) > 1e-3 * float(f(0.0, 0.0))
+    vg = jax.jit(jax.value_and_grad(rms, argnums=(0, 1, 2)))
+    f = lambda *a: vg(*a)[0]      # noqa: E731
+    grads = vg(0.0, 0.0, 0.0)[1]
+    for i, g in enumerate(grads):
+        fd = richardson(lambda d: f(*(d if j == i else 0.0 for j in range(3))), 2e-3)
+        assert float(g) == pytest.approx(float(fd), rel=1e-4), i
+        assert abs(float(g)) > 1e-3 * float(f(0.0, 0.0, 0.0)), i     # each matters to the vertical acceleration

@@ -37,7 +37,8 @@ from .._interp import periodic_interp
 from .train import WHEEL_DOFS, RigConfig, TrainConfig
 
 __all__ = ["System", "MeshData", "assemble", "natural_frequencies", "modal_basis", "with_damping",
-           "with_rig_stiffness", "bearing_patterns", "BEARING_STIFFNESSES"]
+           "with_rig_stiffness", "bearing_patterns", "BEARING_STIFFNESSES", "shaft_stiffnesses", "shaft_patterns",
+           "SHAFT_DIMENSIONS"]
 
 
 class MeshData(eqx.Module):
@@ -203,27 +204,14 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None) -> 
         K0 += getattr(rig, name) * pats[name]
     bdof = names.index("theta_brake")
     mass[bdof] = rig.brake_inertia_kgm2
-    # --- shafts: G of the first stage's material
-    g0 = train.stages[0].geometry
-    G = g0.youngs_modulus_gpa * 1e9 / (2 * (1 + g0.poisson_ratio))
-    r = rig.shaft_radius_mm * 1e-3
-    k_in = _torsion_k(r, rig.shaft_length_in_mm * 1e-3, G)
-    k_out = _torsion_k(r, rig.shaft_length_out_mm * 1e-3, G)
-    first, last = train.input_wheel, train.output_wheel
-    pin = ix("theta", first)
-    K0[pin, pin] += k_in                      # motor spring to the prescribed motor angle
-    out = ix("theta", last)
-
-    def spring(i, j, k):
-        K0[i, i] += k
-        K0[j, j] += k
-        K0[i, j] -= k
-        K0[j, i] -= k
-
-    spring(out, bdof, k_out)                   # output shaft to the brake
-    if len(train.stages) == 2:
-        k_mid = _torsion_k(r, rig.shaft_length_mid_mm * 1e-3, G)
-        spring(ix("theta", "intermediate_gear"), ix("theta", "intermediate_pinion"), k_mid)
+    # --- shafts (the motor spring to the prescribed motor angle, output shaft to the brake,
+    # the intermediate shaft)
+    ks, sp = shaft_stiffnesses(train), shaft_patterns(train)
+    for name in sp:
+        K0 += ks[name] * sp[name]
+    k_in = ks["in"]
+    pin = ix("theta", train.input_wheel)
+    out = ix("theta", train.output_wheel)
     # --- rigid-body speed ratios (rotation DOFs)
     ratio = np.zeros(n)
     w = 1.0
@@ -283,24 +271,76 @@ def bearing_patterns(train: TrainConfig) -> dict:
     return out
 
 
+#: the rig's shaft dimensions, which set the torsional shaft stiffnesses (`shaft_stiffnesses`)
+SHAFT_DIMENSIONS = ("shaft_radius_mm", "shaft_length_in_mm", "shaft_length_out_mm", "shaft_length_mid_mm")
+
+
+def shaft_stiffnesses(train: TrainConfig, **dims) -> dict:
+    """Torsional stiffnesses [N m/rad] of the input ("in": the motor spring), output
+    ("out": to the brake) and, in a two-stage train, intermediate ("mid") shafts:
+    k = pi r^4 G / (2 L) (solid circular shaft), G of the first stage's material; dims
+    override the rig's `SHAFT_DIMENSIONS` [mm] (traceable)."""
+    rig, g0 = train.rig, train.stages[0].geometry
+    G = g0.youngs_modulus_gpa * 1e9 / (2 * (1 + g0.poisson_ratio))
+    d = {k: dims.get(k, getattr(rig, k)) for k in SHAFT_DIMENSIONS}
+    r = d["shaft_radius_mm"] * 1e-3
+    out = {"in": _torsion_k(r, d["shaft_length_in_mm"] * 1e-3, G), "out": _torsion_k(r, d["shaft_length_out_mm"] * 1e-3, G)}
+    if len(train.stages) == 2:
+        out["mid"] = _torsion_k(r, d["shaft_length_mid_mm"] * 1e-3, G)
+    return out
+
+
+def shaft_patterns(train: TrainConfig) -> dict:
+    """K0 per unit of each shaft stiffness (n, n): "in" grounds the input wheel's rotation
+    (the motor side is prescribed), "out" joins the output wheel to the brake, "mid" the
+    intermediate gear to the intermediate pinion."""
+    names = train.dof_names
+    ix = lambda w: names.index(f"theta_{w}") if w != "brake" else names.index("theta_brake")  # noqa: E731
+    n = len(names)
+    out = {"in": np.zeros((n, n))}
+    out["in"][ix(train.input_wheel), ix(train.input_wheel)] = 1.0
+    pairs = {"out": (train.output_wheel, "brake")}
+    if len(train.stages) == 2:
+        pairs["mid"] = ("intermediate_gear", "intermediate_pinion")
+    for k, (a, b) in pairs.items():
+        P = np.zeros((n, n))
+        i, j = ix(a), ix(b)
+        P[i, i] = P[j, j] = 1.0
+        P[i, j] = P[j, i] = -1.0
+        out[k] = P
+    return out
+
+
 def with_rig_stiffness(system: System, train: TrainConfig, zeta=None, **stiffness) -> System:
-    """The assembled `system` of `train` with other bearing stiffnesses (traceable: exact
-    gradients): K0 + sum_k (s_k - rig's s_k) P_k (`bearing_patterns`, K0 is linear in
-    them), then the modes and the damping recomputed (`with_damping` with the rig's
-    damping, or zeta). stiffness: `bearing_stiffness_n_per_m` [N/m] and/or
-    `tilt_stiffness_nm_per_rad` [N m/rad]. Crowned meshes are refused (their static
-    force per N m depends on K0 and is a host value)."""
+    """The assembled `system` of `train` with other bearing stiffnesses or shaft dimensions
+    (traceable: exact gradients): K0 + sum_k (s_k - rig's s_k) P_k (K0 is linear in the
+    bearing stiffnesses, `bearing_patterns`, and in the shafts' torsional stiffnesses,
+    `shaft_stiffnesses` / `shaft_patterns`; the motor spring `motor_k` follows the input
+    shaft's), then the modes and the damping recomputed (`with_damping` with the rig's
+    damping, or zeta). stiffness: `bearing_stiffness_n_per_m` [N/m],
+    `tilt_stiffness_nm_per_rad` [N m/rad], and the `SHAFT_DIMENSIONS` [mm]. Crowned
+    meshes are refused (their static force per N m depends on K0 and is a host value)."""
     for k in stiffness:
-        if k not in BEARING_STIFFNESSES:
-            raise ValueError(f"{k}: not a bearing stiffness; valid: {', '.join(BEARING_STIFFNESSES)}")
+        if k not in BEARING_STIFFNESSES + SHAFT_DIMENSIONS:
+            raise ValueError(f"{k}: not a bearing stiffness or shaft dimension; valid: "
+                             f"{', '.join(BEARING_STIFFNESSES + SHAFT_DIMENSIONS)}")
     if any(m.crown is not None for m in system.meshes):
         raise ValueError("with_rig_stiffness: a crowned mesh's loaded GMS depends on K0 on the host; "
                          "assemble the train with its RigConfig instead")
     pats = bearing_patterns(train)
     K0 = system.K0
     for k, v in stiffness.items():
-        K0 = K0 + (jnp.asarray(v, jnp.float64) - getattr(train.rig, k)) * jnp.asarray(pats[k])
-    return with_damping(eqx.tree_at(lambda s: s.K0, system, K0), train.rig, zeta)
+        if k in BEARING_STIFFNESSES:
+            K0 = K0 + (jnp.asarray(v, jnp.float64) - getattr(train.rig, k)) * jnp.asarray(pats[k])
+    motor_k = system.motor_k
+    dims = {k: jnp.asarray(v, jnp.float64) for k, v in stiffness.items() if k in SHAFT_DIMENSIONS}
+    if dims:
+        k0, k1, sp = shaft_stiffnesses(train), shaft_stiffnesses(train, **dims), shaft_patterns(train)
+        for name in sp:
+            K0 = K0 + (k1[name] - k0[name]) * jnp.asarray(sp[name])
+        motor_k = k1["in"]
+    system = eqx.tree_at(lambda s: (s.K0, s.motor_k), system, (K0, motor_k))
+    return with_damping(system, train.rig, zeta)
 
 
 def _stage_faults(train: TrainConfig, faults) -> tuple:
