@@ -10,18 +10,21 @@ settle 0.05 s, vmap width 8, chunks of 16, in this process. Variants:
   same spec without profiles on etdrk4, its baseline).
 Throughput: `kept_draw_seconds_per_s` of the `generate` summary (compile and Simulator
 builds left out; the per-sample host assembly is inside it), and with compile.
-Prints a table and a JSON line.
+Prints a JSON document and a table (`_bench.report`).
 Usage: python scripts/bench_dataset_axes.py [--draws N] [--variants plain,rig,geometry,etdrk4,profiles]
 """
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
-import gearjax.datasets as D
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import gearjax.datasets as D  # noqa: E402
+from _bench import report  # noqa: E402
 
 BASE = """
 presets = ["khk"]
@@ -59,21 +62,18 @@ def main():
         if n not in VARIANTS:
             raise SystemExit(f"--variants: unknown variant {n!r}; valid: {', '.join(VARIANTS)}")
     root = Path(tempfile.mkdtemp(prefix="ds_axes_bench_"))
-    res = {"preset": "khk", "samples": a.draws, "duration_s": 0.2, "fs_hz": 50000.0, "vmap_width": 8}
+    rows = []
     try:
         for n in names:
             spec = D.DatasetSpec.from_toml(BASE.format(draws=a.draws, extra=VARIANTS[n]))
-            s = D.generate(spec, root / f"{n}.zarr", chunk_size=16)
-            res[f"{n}_kept_draw_s_per_s"] = s["kept_draw_seconds_per_s"]
-            res[f"{n}_kept_draw_s_per_s_incl_compile"] = s["kept_draw_seconds_per_s_incl_compile"]
-            res[f"{n}_samples_per_s"] = s["samples_per_s"]
-            res[f"{n}_wall_s"] = s["wall_s"]
+            s = D.generate(spec, root / f"{n}.zarr", chunk_size=min(16, a.draws))
+            rows.append({"variant": n, "kept_draw_s_per_s": s["kept_draw_seconds_per_s"],
+                         "kept_draw_s_per_s_incl_compile": s["kept_draw_seconds_per_s_incl_compile"],
+                         "samples_per_s": s["samples_per_s"], "wall_s": s["wall_s"]})
     finally:
         shutil.rmtree(root, ignore_errors=True)
-    w = max(len(k) for k in res)
-    for k, v in res.items():
-        print(f"{k:<{w}}  {v:.3f}" if isinstance(v, float) else f"{k:<{w}}  {v}")
-    print(json.dumps(res))
+    report("dataset_axes", rows, {"preset": "khk", "samples": a.draws, "duration_s": 0.2, "fs_hz": 50000.0,
+                                  "vmap_width": 8})
 
 
 if __name__ == "__main__":

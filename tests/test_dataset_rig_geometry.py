@@ -100,7 +100,7 @@ def test_spur_lanes_keep_the_drawn_excitations():
         forces.append(s.draw_excitations(keys[i:i + 1], ProfileErrorSpec(grade=7))[0])
     solver = runner._solver(spec, "bgu_spur_17_38", obj=True, geometry=spec.geometry_of(0))
     assert solver.table_points((forces[0],))[0] is None                       # jumps: used as drawn
-    out = lanes._lane_forces(spec, solver, forces + [None], tau, 64, "mesh")
+    out = lanes._lane_forces(spec, solver, forces + [None], sim.train.stages[0])
     assert type(out).__name__ == "MeshExcitation"
     at = lambda e: np.asarray(jax.vmap(lambda x: x.force(tau))(e))           # noqa: E731  (B, n_tau)
     for i in range(2):

@@ -161,9 +161,9 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
             exc = (lane_exc,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
         if lane_gms is not None:
             gms = (lane_gms,) + (None,) * (len(train.stages) - 1)
-        return np.asarray(_run_systems(spec, sim, solver, systems, sp, ld, exc, gms))
+        return np.asarray(_run_lanes(spec, sim, solver, systems, sp, ld, exc, gms))
     if "zeta" in L:
-        return np.asarray(_run_damped(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
+        return np.asarray(_run_lanes(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
     if spec.solver == "modal":
         return np.asarray(solver.run_batch(sp, ld, exc, gms))
     return np.asarray(sim.run_batch(sp, ld, exc))
@@ -185,21 +185,26 @@ def _sim_damped(sim, zeta, sp, ld, exc):
     return jax.vmap(lambda z, s, l, e: sim.with_damping(z)(s, l, e))(zeta, sp, ld, exc)
 
 
-def _run_damped(spec, sim, solver, zeta, sp, ld, exc, gms):
-    """The block with modal damping zeta per lane (solver rebuilt per lane, vmapped)."""
+def _run_lanes(spec, sim, solver, per_lane, sp, ld, exc, gms):
+    """The block with something of its own per lane, vmapped: modal damping zeta (an array:
+    the solver rebuilt per lane with `with_damping`) or assembled systems (a stacked
+    `System`, `_lane_systems`: `with_system` per lane)."""
+    from ..dynamics.assembly import System
     from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
+    from ..dynamics.speed import stack_profiles
 
+    systems = isinstance(per_lane, System)
     if spec.solver != "modal":
-        from ..dynamics.speed import stack_profiles
-
         sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
-        return _sim_damped(sim, zeta, sp, ld, exc)
+        return (_sim_systems if systems else _sim_damped)(sim, per_lane, sp, ld, exc)
     solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
     excs = tuple(exc) if exc is not None else None
     ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
     if excs is not None:
         excs = _resolve_jit(solver, excs, solver.table_points(excs))
-    return _modal_damped(solver, sim.train.rig, zeta, sp, ld, excs, gms, ev)
+    if systems:
+        return _modal_systems(solver, per_lane, sp, ld, excs, gms, ev)
+    return _modal_damped(solver, sim.train.rig, per_lane, sp, ld, excs, gms, ev)
 
 
 # ---------------------------------------------------------------------- rig per lane
@@ -219,16 +224,11 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
     from ..dynamics.modal import BatchedGMS
     from ..dynamics.simulate import train_excitations
     from ..mesh.deviations import ProfileErrorSpec
-    from ..mesh.modulation import _stage_lookup
     from .spec import _train
 
     fault = entry.fault() if entry is not None and not entry.healthy else None
     geo_keys = spec.lane_geometry_keys
     group = spec.geometry_of(int(L["sample"][0]))
-    st0 = sim.train.stages[0]
-    H = math.lcm(st0.geometry.teeth_pinion, st0.geometry.teeth_gear)
-    n_tab = GEOMETRY_TABLE
-    tau = jnp.arange(H * n_tab, dtype=jnp.float64) / n_tab
     systems, tables, forces = [], [], []
     for i in range(len(L["sample"])):
         train = sim.train
@@ -252,18 +252,19 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
         return stacked, None, None
     n_cells = max(1, len(solver.st.gms_cells[0])) if spec.solver == "modal" else 1
     gms = BatchedGMS.from_tables(np.stack(tables), n_cells=n_cells)
-    return stacked, gms, _lane_forces(spec, solver, forces, tau, n_tab, _stage_lookup(st0))
+    return stacked, gms, _lane_forces(spec, solver, forces, sim.train.stages[0])
 
 
-def _lane_forces(spec, solver, forces, tau, n_tab: int, lookup):
+def _lane_forces(spec, solver, forces, stage):
     """The lanes' first-stage profile-error excitations (each batched, B = 1; None: ideal)
     as one batch: stacked as drawn where every lane's has the same shapes and the solver
     would use them as drawn (the modal solver's jump events of a spur pair; the ETDRK4
     solver's drawn curves), so a lane equals its own Simulator's run; otherwise (shapes
     differ, e.g. another slice count, or the modal solver tabulates them anyway) each
-    tabulated over the hunting period at n_tab points per mesh (`ModalSolver`'s "auto"
-    table: the same values it would use)."""
+    tabulated over the hunting period at GEOMETRY_TABLE points per mesh (`ModalSolver`'s
+    "auto" table: the same values it would use)."""
     from ..dynamics.ode import PeriodicForce
+    from ..mesh.modulation import _stage_lookup
 
     drawn = [f for f in forces if f is not None]
     if not drawn:
@@ -274,8 +275,11 @@ def _lane_forces(spec, solver, forces, tau, n_tab: int, lookup):
     if as_drawn and len(shapes) == 1:
         full = [f if f is not None else drawn[0].scaled(0.0) for f in forces]
         return jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *full)
+    H = math.lcm(stage.geometry.teeth_pinion, stage.geometry.teeth_gear)
+    tau = jnp.arange(H * GEOMETRY_TABLE, dtype=jnp.float64) / GEOMETRY_TABLE
     vals = [np.zeros((1, tau.size)) if f is None else np.asarray(_table((f,), tau)) for f in forces]
-    return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=n_tab, lookup=lookup)
+    return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=GEOMETRY_TABLE,
+                         lookup=_stage_lookup(stage))
 
 
 @eqx.filter_jit
@@ -288,22 +292,6 @@ def _modal_systems(solver, systems, sp, ld, excs, gms, ev):
 @eqx.filter_jit
 def _sim_systems(sim, systems, sp, ld, exc):
     return jax.vmap(lambda sy, s, l, e: sim.with_system(sy)(s, l, e))(systems, sp, ld, exc)
-
-
-def _run_systems(spec, sim, solver, systems, sp, ld, exc, gms):
-    """The block with one assembled system per lane (vmapped `with_system`)."""
-    from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
-    from ..dynamics.speed import stack_profiles
-
-    if spec.solver != "modal":
-        sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
-        return _sim_systems(sim, systems, sp, ld, exc)
-    solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
-    excs = tuple(exc) if exc is not None else None
-    ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
-    if excs is not None:
-        excs = _resolve_jit(solver, excs, solver.table_points(excs))
-    return _modal_systems(solver, systems, sp, ld, excs, gms, ev)
 
 
 # ---------------------------------------------------------------------- chain

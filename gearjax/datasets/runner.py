@@ -166,12 +166,13 @@ def _teeth_block(spec: DatasetSpec, preset: str, entry, lab: dict, pos, idx) -> 
     from ..random import draw_keys
     from . import lanes as LN
 
-    geos = [tuple(sorted(spec.geometry_of(int(idx[p])).items())) for p in pos]
+    base = spec.geometry_of(int(idx[pos[0]]))            # the group's grid values and mid-ranges
+    geos = [tuple(sorted(dict(base, **{k: int(lab[k][p]) for k in spec.random_teeth_keys}).items())) for p in pos]
+    fault = entry.fault() if entry is not None and not entry.healthy else None
     y = None
     for geo in sorted(set(geos)):
         mine = np.array([g == geo for g in geos])
         p_c = np.where(mine, pos, pos[np.argmax(mine)])
-        fault = entry.fault() if entry is not None and not entry.healthy else None
         sim = _simulator(spec, preset, fault, dict(geo))
         solver = _solver(spec, preset, obj=True, fault=fault, geometry=dict(geo))
         y_c = LN.run_block(spec, sim, solver, entry, {k: v[p_c] for k, v in lab.items()}, draw_keys(spec.seed, idx[p_c]))

@@ -497,11 +497,6 @@ def _n(v) -> int:
     return 1 if isinstance(v, RandomAxis) else len(v)
 
 
-def _top(v) -> float:
-    """Largest value a parameter takes (a random axis: its upper bound)."""
-    return v.bounds[1] if isinstance(v, RandomAxis) else max(v)
-
-
 def _values_or_axis(name, v, lo, hi, *, lo_open: bool = False, unit: str = "", integer: bool = False):
     """A grid (list of numbers) or a random axis (a distribution table, or a `RandomAxis`)."""
     if isinstance(v, RandomAxis):
