@@ -896,6 +896,15 @@ class ModalETDRK4(diffrax.AbstractSolver):
 
 # ------------------------------------------------------------------ the solver object
 
+def _excited_modes(system: System) -> tuple:
+    """Indices of the modes some mesh row excites (|Phi^T h| above 1e-10 of the largest, on
+    the host); the others are never excited and the solver drops them."""
+    Phi = np.asarray(system.modal_phi)
+    bs = np.stack([Phi.T @ np.asarray(v) for m in system.meshes for v in (m.h0, m.h1)])
+    mag = np.max(np.abs(bs), axis=0)
+    return tuple(int(i) for i in np.nonzero(mag > 1e-10 * mag.max())[0])
+
+
 def _channel_kinds(names: Sequence[str], lin: Sequence[str], system: System) -> tuple:
     out = []
     for nm in names:
@@ -1022,10 +1031,7 @@ class ModalSolver(eqx.Module):
             excitation_table = _checks.integer("excitation_table", excitation_table, 8, 100_000)
         max_speed = _checks.number("max_speed_rps", max_speed_rps, 0.0, 1000.0, lo_open=True, unit="rps")
         meshes = system.meshes
-        Phi = np.asarray(system.modal_phi)
-        bs = np.stack([Phi.T @ np.asarray(v) for m in meshes for v in (m.h0, m.h1)])
-        mag = np.max(np.abs(bs), axis=0)
-        active = tuple(int(i) for i in np.nonzero(mag > 1e-10 * mag.max())[0])
+        active = _excited_modes(system)
         h = 1.0 / (fs * S)
         n_ev = []
         for m in meshes:
@@ -1071,17 +1077,15 @@ class ModalSolver(eqx.Module):
         slots (host side; then `with_system` of it, or of a batch of them, is exact): the
         modes are sorted by frequency, and a change of the rig may move an excited mode
         past one that no mesh excites. ValueError if it excites more modes than this one."""
-        Phi = np.asarray(system.modal_phi)
-        bs = np.stack([Phi.T @ np.asarray(v) for m in system.meshes for v in (m.h0, m.h1)])
-        mag = np.max(np.abs(bs), axis=0)
-        act = [int(i) for i in np.nonzero(mag > 1e-10 * mag.max())[0]]
+        n = system.modal_phi.shape[1]
+        act = list(_excited_modes(system))
         slots = list(self.st.active)
         if len(act) > len(slots):
             raise ValueError(f"the system's meshes excite {len(act)} modes, this solver's {len(slots)}: "
                              f"not of the same structure")
-        rest = [i for i in range(Phi.shape[1]) if i not in act]
-        perm = np.empty(Phi.shape[1], dtype=int)
-        free = [i for i in range(Phi.shape[1]) if i not in slots[:len(act)]]
+        rest = [i for i in range(n) if i not in act]
+        perm = np.empty(n, dtype=int)
+        free = [i for i in range(n) if i not in slots[:len(act)]]
         perm[slots[:len(act)]] = act
         perm[free] = rest
         return eqx.tree_at(lambda s: (s.modal_omega, s.modal_phi, s.modal_c), system,
