@@ -8,21 +8,47 @@ from .. import _checks
 from ..random import check_seed
 from .parameters import check_free
 
-__all__ = ["CalibrationConfig", "METHODS", "DAMPING_FRAMES", "train_for"]
+__all__ = ["CalibrationConfig", "METHODS", "DAMPING_FRAMES", "GEOMETRY_FIELDS", "train_for", "check_geometry"]
 
 METHODS = ("adam", "lbfgs", "profile")
 DAMPING_FRAMES = ("elastic", "absolute")
+# Geometry a calibration may set (applied to every stage of the train), with the range
+# each is checked against here (the GearPairConfig checks the rest when it is built).
+GEOMETRY_FIELDS = {"module_mm": (0.2, 50.0), "helix_angle_deg": (0.0, 45.0), "face_width_mm": (1.0, 1000.0),
+                   "pressure_angle_deg": (10.0, 30.0)}
 
 
-def train_for(preset: str, damping_frame: Optional[str] = None):
+def check_geometry(geometry: Optional[dict]) -> dict:
+    """The geometry overrides as {field: float} (ValueError naming an unknown field or a value
+    outside its range)."""
+    from .. import _checks
+
+    out = {}
+    for k, v in dict(geometry or {}).items():
+        if k not in GEOMETRY_FIELDS:
+            raise ValueError(f"geometry: {k!r} is not one of: {', '.join(GEOMETRY_FIELDS)}")
+        lo, hi = GEOMETRY_FIELDS[k]
+        out[k] = _checks.number(f"geometry[{k}]", v, lo, hi)
+    return out
+
+
+def train_for(preset: str, damping_frame: Optional[str] = None, geometry: Optional[dict] = None):
     """The preset's `TrainConfig`, with its rig's damping frame replaced unless None
-    (`gearjax.dynamics.train.RigConfig.damping_frame`)."""
-    from ..presets import get_train
+    (`gearjax.dynamics.train.RigConfig.damping_frame`) and the geometry overrides applied
+    to every stage (PHM09's two stages, 16:48 and 24:40, have the same centre distance
+    32 m_n / cos(beta) when they share module and helix angle)."""
+    from ..dynamics.train import TrainConfig
+    from ..presets import get_preset, get_train
 
     train = get_train(preset)
+    geometry = check_geometry(geometry)
+    if geometry:
+        stages = tuple(dataclasses.replace(st, geometry=get_preset(preset, j, **geometry))
+                       for j, st in enumerate(train.stages))
+        train = TrainConfig(stages=stages, rig=train.rig)
     if damping_frame is None or damping_frame == train.rig.damping_frame:
         return train
-    return get_train(preset, rig=train.rig.replace(damping_frame=damping_frame))
+    return TrainConfig(stages=train.stages, rig=train.rig.replace(damping_frame=damping_frame))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,7 +62,10 @@ class CalibrationConfig:
     "elastic" or "absolute" (None: the preset's rig); fs_hz, duration_s, settle_s,
     max_step_us: the simulator's numerics; draws, seed: the profile-error draws of every point (common random numbers);
     torques: N m per load label (used when the table has no load_nm and torque is not
-    free, and as the start of free torques); start / bounds: per parameter or group name;
+    free, and as the start of free torques); hold_torques: labels whose torque stays at
+    `torques[label]` when torque is free (the response is homogeneous in load and error
+    scale with the gains, so one torque must be given); geometry: overrides of the
+    preset's geometry on every stage (`GEOMETRY_FIELDS`); start / bounds: per parameter or group name;
     band_hz: optional (lo, hi) band of the RMS [Hz]; orders: input-shaft orders whose
     amplitudes are targets (amp_o<K>), weighted by order_weight; method: "adam", "lbfgs"
     or "profile"; learning_rate (adam), max_iter, tol (relative loss decrease), patience
@@ -53,10 +82,13 @@ class CalibrationConfig:
     duration_s: float = 0.04
     settle_s: float = 0.04
     max_step_us: float = 10.0
+    oversample: int = 1
     draws: int = 2
     seed: int = 0
     damping_groups: int = 1
     torques: Optional[dict] = None
+    hold_torques: tuple = ()
+    geometry: Optional[dict] = None
     start: Optional[dict] = None
     bounds: Optional[dict] = None
     band_hz: Optional[tuple] = None
@@ -78,7 +110,7 @@ class CalibrationConfig:
         _checks.choice("method", self.method, METHODS)
         if self.damping_frame is not None:
             _checks.choice("damping_frame", self.damping_frame, DAMPING_FRAMES)
-        for name in ("draws", "damping_groups", "max_iter", "patience"):
+        for name in ("draws", "damping_groups", "max_iter", "patience", "oversample"):
             _checks.integer(name, getattr(self, name), 1, None)
         check_seed(self.seed)
         _checks.number("learning_rate", self.learning_rate, 0.0, None, lo_open=True)
@@ -93,4 +125,8 @@ class CalibrationConfig:
                 raise ValueError(f"band_hz = {tuple(self.band_hz)} must be (lo, hi) with 0 <= lo < hi [Hz]")
         for name, v in (self.torques or {}).items():
             _checks.number(f"torques[{name}]", v, 0.0, None, unit="N m")
+        for lab in self.hold_torques:
+            if lab not in (self.torques or {}):
+                raise ValueError(f"hold_torques: label {lab!r} has no torque in torques")
+        check_geometry(self.geometry)
         return self

@@ -10,6 +10,7 @@ A = g_c sqrt(mean_draws |c_p^T P|^2). The loss is the mean squared log-RMS resid
 from __future__ import annotations
 
 import math
+from typing import Optional
 
 import equinox as eqx
 import jax
@@ -39,8 +40,10 @@ class Objective(eqx.Module):
     amp_index: tuple = eqx.field(static=True)
     split_terms: bool = eqx.field(static=True)
     order_weight: float = eqx.field(static=True)
+    held_torques: tuple = eqx.field(static=True)         # (label, N m) pairs held fixed (free torque)
 
-    def __init__(self, targets: Targets, params: Parameters, split_terms: bool, order_weight: float = 1.0):
+    def __init__(self, targets: Targets, params: Parameters, split_terms: bool, order_weight: float = 1.0,
+                 held_torques: Optional[dict] = None):
         m, ma = np.isfinite(targets.log_rms).ravel(), np.isfinite(targets.log_amp).ravel()
         self.log_rms = jnp.asarray(targets.log_rms.ravel()[m])
         self.log_amp = jnp.asarray(targets.log_amp.ravel()[ma])
@@ -54,6 +57,7 @@ class Objective(eqx.Module):
         self.amp_index = tuple(int(i) for i in np.flatnonzero(ma))
         self.split_terms = bool(split_terms)
         self.order_weight = float(order_weight)
+        self.held_torques = tuple(sorted((str(k), float(t)) for k, t in (held_torques or {}).items()))
 
     @property
     def n_rms(self) -> int:
@@ -62,7 +66,8 @@ class Objective(eqx.Module):
     def coefficients(self, v: dict):
         """(P, nb) combination coefficients of the basis and (C,) gains."""
         if self.loads is None:
-            tq = jnp.stack([v[f"torque_{lab}"] for lab in self.labels])
+            held = dict(self.held_torques)
+            tq = jnp.stack([jnp.asarray(held[lab]) if lab in held else v[f"torque_{lab}"] for lab in self.labels])
             L = tq[jnp.asarray(self.point_label)]
         else:
             L = self.loads

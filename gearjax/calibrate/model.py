@@ -1,7 +1,7 @@
 """The calibrated model: a simulator with the fitted damping, error scales, gains and
 noise floors, returning signals; `predict_rms` is the RMS of those signals.
 
-Simulator: the fit's preset, numerics and damping frame (the frame it was fitted in;
+Simulator: the fit's preset with its geometry overrides, numerics and damping frame (the frame it was fitted in;
 "absolute" for fits older than the `damping_frame` key), phase "nominal" as in the fit,
 `with_damping` of the fitted ratios, the fitted error scales on the fit's tolerances.
 
@@ -108,9 +108,10 @@ class CalibratedModel:
         from ..dynamics.simulate import Simulator
 
         f = self.fit
-        sim = Simulator(train_for(self.preset, self.damping_frame), fs_hz=f["fs_hz"], duration_s=f["duration_s"],
-                        settle_s=f.get("settle_s", 0.05), max_step_us=f.get("max_step_us", 10.0),
-                        channels=tuple(self.gains), phase="nominal")
+        sim = Simulator(train_for(self.preset, self.damping_frame, f.get("geometry")), fs_hz=f["fs_hz"],
+                        duration_s=f["duration_s"], settle_s=f.get("settle_s", 0.05),
+                        max_step_us=f.get("max_step_us", 10.0), channels=tuple(self.gains), phase="nominal",
+                        oversample=int(f.get("oversample", 1)))
         return sim.with_damping(zeta_per_mode(self.damping, len(sim.natural_frequencies_hz)))
 
     def load_for(self, load_nm=None, load_label=None) -> float:

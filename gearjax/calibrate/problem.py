@@ -10,7 +10,10 @@ arguments, so problems of the same structure (another table of the same layout,
 from __future__ import annotations
 
 import copy
+import dataclasses
+from typing import Optional
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 
@@ -33,25 +36,45 @@ def _channels(cfg: CalibrationConfig, train, df) -> tuple:
     return tuple(c for c in default_channels(train) if c in have) or tuple(sorted(have))
 
 
+def _simulator(cfg: CalibrationConfig, train, channels: tuple):
+    """The basis simulator of a configuration (phase "nominal": smooth in the parameters)."""
+    from ..dynamics.simulate import Simulator
+
+    return Simulator(train, fs_hz=cfg.fs_hz, duration_s=cfg.duration_s, settle_s=cfg.settle_s,
+                     max_step_us=cfg.max_step_us, channels=channels, phase="nominal", oversample=cfg.oversample)
+
+
+def _held_torques(cfg: CalibrationConfig, labels: tuple) -> dict:
+    """label -> torque [N m] of the labels whose torque is held (free torque only)."""
+    if "torque" not in cfg.free:
+        return {}
+    for lab in cfg.hold_torques:
+        if lab not in labels:
+            raise ValueError(f"hold_torques: label {lab!r} is not in the table; labels: {', '.join(labels)}")
+    if set(labels) <= set(cfg.hold_torques):
+        raise ValueError("hold_torques: every label is held; free torque needs at least one label that is not")
+    return {lab: float(cfg.torques[lab]) for lab in cfg.hold_torques}
+
+
 class CalibrationProblem:
     """Measured targets (`targets`), free parameters (`params`), basis solves (`basis`)
     and the loss (`objective`) of a configuration; `n_solves` counts the single-draw
     simulations run so far (line searches approximately)."""
 
     def __init__(self, measured, config: CalibrationConfig = CalibrationConfig()):
-        from ..dynamics.simulate import Simulator
         from ..mesh.deviations import ProfileErrorSpec
 
         cfg = config.check()
-        train = train_for(cfg.preset, cfg.damping_frame)
+        train = train_for(cfg.preset, cfg.damping_frame, cfg.geometry)
         spec = ProfileErrorSpec(grade=cfg.grade, source=cfg.source)
         df = load_measured(measured, cfg.channels, cfg.orders)
         chans = _channels(cfg, train, df)
         targets = Targets.from_table(df, chans, cfg.orders, cfg.torques, free_torque="torque" in cfg.free)
-        names = expand_free(cfg.free, chans, targets.labels, cfg.damping_groups)
+        held = _held_torques(cfg, targets.labels)
+        names = expand_free(cfg.free, chans, tuple(lab for lab in targets.labels if lab not in held),
+                            cfg.damping_groups)
         params = Parameters.build(names, cfg.start, cfg.bounds, default_start=targets.torque_start(cfg.torques))
-        sim = Simulator(train, fs_hz=cfg.fs_hz, duration_s=cfg.duration_s, settle_s=cfg.settle_s,
-                        max_step_us=cfg.max_step_us, channels=chans, phase="nominal")
+        sim = _simulator(cfg, train, chans)
         for s in targets.speeds:
             sim.check_operating_point(s, 0.0)
         n_modes = len(sim.natural_frequencies_hz)
@@ -64,7 +87,9 @@ class CalibrationProblem:
         self.split_terms = any(t in cfg.free for t in ERROR_TERMS)
         self.basis = build_basis(sim, targets.speeds, spec, cfg.draws, cfg.seed, self.split_terms, cfg.band_hz,
                                  cfg.orders)
-        self.objective = Objective(targets, params, self.split_terms, cfg.order_weight)
+        self.held_torques = held
+        self.objective = Objective(targets, params, self.split_terms, cfg.order_weight, held)
+        self.spec = spec
         self.n_solves = 0
 
     # ------------------------------------------------------------ views
@@ -100,7 +125,30 @@ class CalibrationProblem:
             raise ValueError("with_measured: speeds and load labels must match the problem's")
         new = copy.copy(self)
         new.targets, new.n_solves = targets, 0
-        new.objective = Objective(targets, self.params, self.split_terms, cfg.order_weight)
+        new.objective = Objective(targets, self.params, self.split_terms, cfg.order_weight, self.held_torques)
+        return new
+
+    def simulator_for(self, geometry: Optional[dict]):
+        """The basis simulator of this problem's numerics for other geometry overrides
+        (`CalibrationConfig.geometry`), built on the host (not yet on this problem's program)."""
+        cfg = dataclasses.replace(self.config, geometry=geometry).check()
+        return _simulator(cfg, train_for(cfg.preset, cfg.damping_frame, cfg.geometry), self.channels)
+
+    def with_geometry(self, geometry: Optional[dict], template=None) -> "CalibrationProblem":
+        """A copy for other geometry overrides (applied to every stage): its own assembly and
+        profile-error draws (same keys), solved on `template` (a Simulator of this problem's
+        structure, default this problem's, with enough squarings: `Simulator.with_squarings`)
+        so that the compiled basis and loss are reused."""
+        cfg = dataclasses.replace(self.config, geometry=geometry).check()
+        own = self.simulator_for(geometry)
+        template = self.basis.sim if template is None else template
+        if any(a > b for a, b in zip(own.squarings, template.squarings)):
+            template = template.with_squarings(tuple(max(a, b) for a, b in zip(own.squarings, template.squarings)))
+        basis = build_basis(own, self.targets.speeds, self.spec, cfg.draws, cfg.seed, self.split_terms,
+                            cfg.band_hz, cfg.orders)
+        new = copy.copy(self)
+        new.config, new.n_solves = cfg, 0
+        new.basis = eqx.tree_at(lambda b: b.sim, basis, template.with_system(own.system))
         return new
 
     # ------------------------------------------------------------ evaluations (counted)

@@ -1,6 +1,7 @@
 """`CalibrationResult`, the fit JSON (write and read) and the fitted values per point.
 
-Fit JSON keys: preset, grade, source, fs_hz, duration_s, settle_s, max_step_us, draws,
+Fit JSON keys: preset, grade, source, fs_hz, duration_s, settle_s, max_step_us,
+oversample, geometry (overrides on every stage; {} = the preset's), hold_torques, draws,
 seed, band_hz, orders, free, method; the model: damping_frame ("elastic" or "absolute";
 fits without the key were made before it existed, with "absolute" damping: the only
 frame then, `LEGACY_DAMPING_FRAME`), damping (a number, or one per group with
@@ -23,7 +24,7 @@ import pandas as pd
 
 from .. import __version__
 from .._io import write_json
-from .config import CalibrationConfig, train_for
+from .config import CalibrationConfig, check_geometry, train_for
 from .parameters import ERROR_TERMS, FIXED_VALUES, group_of
 
 __all__ = ["CalibrationResult", "jsonable", "load_fit", "fit_points", "fit_metrics", "REQUIRED_KEYS",
@@ -125,9 +126,11 @@ class CalibrationResult:
         return jsonable({
             "gearjax_version": __version__, "preset": cfg.preset, "grade": cfg.grade, "source": cfg.source,
             "fs_hz": cfg.fs_hz, "duration_s": cfg.duration_s, "settle_s": cfg.settle_s,
-            "max_step_us": cfg.max_step_us, "draws": cfg.draws, "seed": cfg.seed, "band_hz": cfg.band_hz,
+            "max_step_us": cfg.max_step_us, "oversample": cfg.oversample,
+            "geometry": check_geometry(cfg.geometry), "hold_torques": list(cfg.hold_torques), "draws": cfg.draws, "seed": cfg.seed, "band_hz": cfg.band_hz,
             "orders": list(cfg.orders), "free": list(cfg.free), "method": cfg.method,
-            "damping_frame": self.damping_frame or train_for(cfg.preset, cfg.damping_frame).rig.damping_frame,
+            "damping_frame": self.damping_frame or train_for(cfg.preset, cfg.damping_frame,
+                                                             cfg.geometry).rig.damping_frame,
             "damping": damp[0] if len(damp) == 1 else damp, "damping_groups": cfg.damping_groups,
             "error_scales": {t: v.get(t, v.get("error_scale", 1.0)) for t in ERROR_TERMS},
             "gain": {c: v.get(f"gain_{c}", FIXED_VALUES["gain"]) for c in chans},

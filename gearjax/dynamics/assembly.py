@@ -54,7 +54,7 @@ class MeshData(eqx.Module):
     teeth_driven: float = eqx.field(static=True)
     phase_sign: float = eqx.field(static=True, default=1.0)   # driver's sense of rotation
     speed_ratio: float = eqx.field(static=True, default=1.0)  # |driver speed| / input speed
-    force_per_nm: float = 0.0  # static mesh force per N m of brake torque [N] (a leaf: rig variants stack)
+    force_per_nm: jax.Array = 0.0  # static mesh force per N m of brake torque [N] (a leaf: rig variants stack)
     crown: Optional[CrownedMesh] = None      # crowned meshes: the loaded GMS is solved per load
     offset: Optional[jnp.ndarray] = None     # (n_phase,) loaded-contact force offset e_c [N] (crowning)
     k_lin: Optional[jnp.ndarray] = None      # mean stiffness of the linear split, when gms is a loaded table
@@ -375,7 +375,9 @@ def _with_static_forces(meshes, K0, motor_dof, brake_dof, ratio):
     f = np.zeros(K.shape[0])
     f[brake_dof] = -np.sign(ratio[brake_dof])
     x = np.linalg.solve(K, f)
-    return [dataclasses.replace(m, force_per_nm=float(float(m.k_mean) * (np.asarray(m.h0) @ x))) for m in meshes]
+    # an array, not a Python float: a float leaf is static under eqx.filter_jit (a recompile per value)
+    return [dataclasses.replace(m, force_per_nm=jnp.asarray(float(m.k_mean) * (np.asarray(m.h0) @ x), jnp.float64))
+            for m in meshes]
 
 
 def modal_basis(M, K):

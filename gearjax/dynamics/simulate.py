@@ -26,6 +26,7 @@ time: t = 0 at the start of the settling lead, the kept record starts at `settle
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -258,6 +259,17 @@ class Simulator(eqx.Module):
     def with_damping(self, zeta) -> "Simulator":
         """The same simulator with modal damping zeta (traceable; exact gradients)."""
         return self.with_system(with_damping(self.system, self.train.rig, zeta))
+
+    def with_squarings(self, squarings: tuple) -> "Simulator":
+        """The same simulator with other (static) squaring counts of its propagators, e.g.
+        the largest over several systems, so that one compiled program serves them all
+        (`with_system`); more squarings than a system's norm needs keep its accuracy."""
+        sq = tuple(int(k) for k in squarings)
+        if len(sq) != len(self.squarings) or min(sq) < 0:
+            raise ValueError(f"squarings = {squarings!r} must be {len(self.squarings)} counts >= 0")
+        new = copy.copy(self)
+        object.__setattr__(new, "squarings", sq)
+        return new.with_system(self.system)
 
     def with_system(self, system: System) -> "Simulator":
         """The same simulator on another assembled system of the same shapes (e.g. another

@@ -1,0 +1,114 @@
+"""Calibration with geometry overrides (a profile scan), held torques and oversampled
+bases (issue 17 item 2): each against an independent construction."""
+import math
+
+import jax
+import numpy as np
+import pandas as pd
+import pytest
+
+import gearjax  # noqa: F401
+from gearjax.calibrate import CalibrationConfig, CalibrationProblem
+from gearjax.calibrate.scan import geometry_grid, scan_geometry
+
+SPEEDS, LOADS, CH = (20.0, 40.0), (5.0, 20.0), ("vertical",)
+BASE = dict(preset="bgu_spur_17_38", channels=CH, fs_hz=20_000.0, duration_s=0.02, settle_s=0.02, draws=1,
+            progress=False, free=("damping", "error_scale", "gain"))
+
+
+def _table(rms=1.0):
+    return pd.DataFrame([dict(speed_rps=s, load_nm=L, channel=c, rms_g=rms) for s in SPEEDS for L in LOADS for c in CH])
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return CalibrationProblem(_table(), CalibrationConfig(**BASE))
+
+
+def test_with_geometry_equals_a_fresh_problem(problem):
+    """The rebuilt basis (on the problem's compiled structure) equals a problem built from
+    scratch with that geometry, and differs from the nominal one."""
+    g = {"module_mm": 3.3, "face_width_mm": 18.0}
+    fresh = CalibrationProblem(_table(), CalibrationConfig(**BASE, geometry=g))
+    moved = problem.with_geometry(g)
+    assert moved.config.geometry == g
+    G0, _ = problem.gram(problem.u0)
+    G1, _ = moved.gram(moved.u0)
+    G2, _ = fresh.gram(fresh.u0)
+    np.testing.assert_allclose(np.asarray(G1), np.asarray(G2), rtol=1e-6, atol=1e-6 * float(np.abs(G2).max()))
+    assert float(np.abs(np.asarray(G1) - np.asarray(G0)).max()) > 1e-2 * float(np.abs(G0).max())
+
+
+def test_basis_leaves_are_arrays(problem):
+    """No Python-number leaves in the basis: eqx.filter_jit would make them static and
+    compile once per geometry (the static mesh force per N m once was a float)."""
+    leaves = jax.tree_util.tree_leaves(problem.with_geometry({"module_mm": 3.1}).basis)
+    assert leaves and all(isinstance(x, jax.Array) for x in leaves)
+
+
+def test_scan_recovers_the_module(problem):
+    """Synthetic data from the model at m = 3.15 mm (damping 0.05, error scale 1.3, gain 2):
+    the profile scan over m = 2.85, 3.0, 3.15, 3.3 mm finds 3.15 with a zero loss and
+    recovers the error scale and gain there."""
+    truth = problem.with_geometry({"module_mm": 3.15})
+    x = np.array([0.05, 1.3, 2.0])
+    r = np.asarray(truth.residuals(truth.to_u(x)))                     # log model - log 1 per point
+    meas = pd.DataFrame([dict(speed_rps=p.speed_rps, load_nm=float(p.load_label[:-2]), channel=CH[0],
+                              rms_g=math.exp(r[i])) for i, p in truth.points.iterrows()])
+    start = problem.with_measured(meas)
+    u = start.to_u(np.array([0.05, 1.0, 1.0]))
+    table, best, uf = scan_geometry(start, geometry_grid(module_mm=(2.85, 3.0, 3.15, 3.3)), u)
+    assert list(table["module_mm"]) == [2.85, 3.0, 3.15, 3.3]
+    i = int(table["loss"].idxmin())
+    assert table.loc[i, "module_mm"] == 3.15 and table.loc[i, "loss"] < 1e-8
+    assert table.drop(index=i)["loss"].min() > 1e-4
+    v = best.params.values(uf)
+    assert float(v["error_scale"]) == pytest.approx(1.3, rel=1e-3) and float(v["gain_vertical"]) == pytest.approx(
+        2.0, rel=1e-3)
+
+
+def test_held_torque_equals_the_fixed_torque_problem():
+    """Free torque with the 20 N m label held: the loss at torque_5Nm = 5 equals that of the
+    problem with both torques fixed (from the table), and only torque_5Nm is free."""
+    fixed = CalibrationProblem(_table(), CalibrationConfig(**BASE))
+    held = CalibrationProblem(_table(), CalibrationConfig(**{**BASE, "free": BASE["free"] + ("torque",)},
+                                                          torques={"20Nm": 20.0, "5Nm": 8.0}, hold_torques=("20Nm",)))
+    assert held.names == fixed.names + ("torque_5Nm",)
+    x = np.array([0.04, 1.2, 1.5])
+    lf = float(fixed.loss(fixed.to_u(x)))
+    lh = float(held.loss(held.to_u(np.append(x, 5.0))))
+    assert lh == pytest.approx(lf, rel=1e-9)
+    assert float(held.loss(held.to_u(np.append(x, 8.0)))) != pytest.approx(lf, rel=1e-3)
+
+
+def test_oversampled_basis_is_the_oversampled_simulator():
+    """oversample = 2: the basis simulator integrates on the finer grid and low-passes."""
+    p = CalibrationProblem(_table(), CalibrationConfig(**BASE, oversample=2))
+    assert p.basis.sim.oversample == 2 and p.basis.sim.n_out == 400
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"geometry": {"teeth_pinion": 20}}, "geometry: 'teeth_pinion' is not one of"),
+    ({"geometry": {"module_mm": 80.0}}, r"geometry\[module_mm\]"),
+    ({"hold_torques": ("5Nm",)}, "hold_torques: label '5Nm' has no torque"),
+    ({"oversample": 0}, "oversample"),
+])
+def test_bad_config(kw, match):
+    with pytest.raises(ValueError, match=match):
+        CalibrationConfig(**{**BASE, **kw}).check()
+
+
+def test_every_label_held_is_refused():
+    cfg = CalibrationConfig(**{**BASE, "free": BASE["free"] + ("torque",)}, torques={"20Nm": 20.0, "5Nm": 5.0},
+                            hold_torques=("20Nm", "5Nm"))
+    with pytest.raises(ValueError, match="every label is held"):
+        CalibrationProblem(_table(), cfg)
+
+
+def test_geometry_applies_to_every_stage():
+    from gearjax.calibrate.config import train_for
+
+    t = train_for("phm09_helical", None, {"module_mm": 2.5, "helix_angle_deg": 25.0})
+    assert [(st.geometry.module_mm, st.geometry.helix_angle_deg) for st in t.stages] == [(2.5, 25.0), (2.5, 25.0)]
+    assert [(st.geometry.teeth_pinion, st.geometry.teeth_gear) for st in t.stages] == [(16, 48), (24, 40)]
+    assert t.rig == gearjax.get_train("phm09_helical").rig
