@@ -112,3 +112,42 @@ def test_geometry_applies_to_every_stage():
     assert [(st.geometry.module_mm, st.geometry.helix_angle_deg) for st in t.stages] == [(2.5, 25.0), (2.5, 25.0)]
     assert [(st.geometry.teeth_pinion, st.geometry.teeth_gear) for st in t.stages] == [(16, 48), (24, 40)]
     assert t.rig == gearjax.get_train("phm09_helical").rig
+
+
+def test_phm09_measured_table_names_sidebands_by_order():
+    from pathlib import Path
+
+    from gearjax.data.phm09 import measured_table
+
+    raw = pd.read_csv(Path(gearjax.__file__).parent / "data" / "phm09_measured.csv", comment="#")
+    t = measured_table()
+    for k, side, name in ((8, "m1", "amp_o7"), (8, "p1", "amp_o9"), (16, "m1", "amp_o15"), (16, "p1", "amp_o17")):
+        np.testing.assert_array_equal(t[name].to_numpy(), raw[f"amp_o{k}_{side}"].to_numpy())
+    np.testing.assert_array_equal(t["amp_o16"].to_numpy(), raw["amp_o16"].to_numpy())
+
+
+def test_per_stage_geometry_keys():
+    from gearjax.calibrate.config import train_for
+
+    t = train_for("phm09_helical", None, {"helix_angle_deg": 15.0, "face_width_mm@1": 30.0})
+    assert [(st.geometry.helix_angle_deg, st.geometry.face_width_mm) for st in t.stages] == [(15.0, 20.0),
+                                                                                             (15.0, 30.0)]
+    with pytest.raises(ValueError, match=r"'face_width_mm@2' names a stage outside \[0, 1\]"):
+        train_for("phm09_helical", None, {"face_width_mm@2": 30.0})
+    with pytest.raises(ValueError, match="geometry: 'face_width_mm@x' is not one of"):
+        train_for("phm09_helical", None, {"face_width_mm@x": 30.0})
+
+
+def test_per_order_weights():
+    """Orders (17, 34) weighted (0, w): order 17 is reported, not fitted, and the loss is
+    that of order 34 alone with weight w / 2 (the mean runs over both orders' targets)."""
+    t = _table()
+    t["amp_o17"], t["amp_o34"] = 0.02, 0.005
+    both = CalibrationProblem(t, CalibrationConfig(**BASE, orders=(17.0, 34.0), order_weight=(0.0, 0.4)))
+    one = CalibrationProblem(t, CalibrationConfig(**BASE, orders=(34.0,), order_weight=0.2))
+    u = both.to_u(np.array([0.04, 1.2, 1.5]))
+    assert float(both.loss(u)) == pytest.approx(float(one.loss(u)), rel=1e-9)
+    rms_only = CalibrationProblem(t, CalibrationConfig(**BASE))
+    assert float(both.loss(u)) > float(rms_only.loss(u)) * (1 + 1e-3)
+    with pytest.raises(ValueError, match="order_weight has 3 entries"):
+        CalibrationConfig(**BASE, orders=(17.0, 34.0), order_weight=(0.0, 0.4, 1.0)).check()

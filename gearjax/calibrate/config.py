@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional
+from typing import Optional, Union
 
 from .. import _checks
 from ..random import check_seed
@@ -12,8 +12,9 @@ __all__ = ["CalibrationConfig", "METHODS", "DAMPING_FRAMES", "GEOMETRY_FIELDS", 
 
 METHODS = ("adam", "lbfgs", "profile")
 DAMPING_FRAMES = ("elastic", "absolute")
-# Geometry a calibration may set (applied to every stage of the train), with the range
-# each is checked against here (the GearPairConfig checks the rest when it is built).
+# Geometry a calibration may set, with the range each is checked against here (the
+# GearPairConfig checks the rest when it is built). A key applies to every stage of the
+# train; "<field>@<j>" to stage j only (e.g. "face_width_mm@1"), after the plain key.
 GEOMETRY_FIELDS = {"module_mm": (0.2, 50.0), "helix_angle_deg": (0.0, 45.0), "face_width_mm": (1.0, 1000.0),
                    "pressure_angle_deg": (10.0, 30.0)}
 
@@ -25,10 +26,19 @@ def check_geometry(geometry: Optional[dict]) -> dict:
 
     out = {}
     for k, v in dict(geometry or {}).items():
-        if k not in GEOMETRY_FIELDS:
-            raise ValueError(f"geometry: {k!r} is not one of: {', '.join(GEOMETRY_FIELDS)}")
-        lo, hi = GEOMETRY_FIELDS[k]
+        field, _, stage = str(k).partition("@")
+        if field not in GEOMETRY_FIELDS or (stage and not stage.isdigit()):
+            raise ValueError(f"geometry: {k!r} is not one of: {', '.join(GEOMETRY_FIELDS)} "
+                             f"(or <field>@<stage index>)")
+        lo, hi = GEOMETRY_FIELDS[field]
         out[k] = _checks.number(f"geometry[{k}]", v, lo, hi)
+    return out
+
+
+def _stage_overrides(geometry: dict, j: int) -> dict:
+    """The overrides of stage j: the plain keys, then those of "<field>@j"."""
+    out = {k: v for k, v in geometry.items() if "@" not in k}
+    out.update({k.partition("@")[0]: v for k, v in geometry.items() if k.partition("@")[2] == str(j)})
     return out
 
 
@@ -42,8 +52,12 @@ def train_for(preset: str, damping_frame: Optional[str] = None, geometry: Option
 
     train = get_train(preset)
     geometry = check_geometry(geometry)
+    bad = [k for k in geometry if "@" in k and int(k.partition("@")[2]) >= len(train.stages)]
+    if bad:
+        raise ValueError(f"geometry: {bad[0]!r} names a stage outside [0, {len(train.stages) - 1}] "
+                         f"(preset {preset} has {len(train.stages)} stage(s))")
     if geometry:
-        stages = tuple(dataclasses.replace(st, geometry=get_preset(preset, j, **geometry))
+        stages = tuple(dataclasses.replace(st, geometry=get_preset(preset, j, **_stage_overrides(geometry, j)))
                        for j, st in enumerate(train.stages))
         train = TrainConfig(stages=stages, rig=train.rig)
     if damping_frame is None or damping_frame == train.rig.damping_frame:
@@ -67,7 +81,8 @@ class CalibrationConfig:
     scale with the gains, so one torque must be given); geometry: overrides of the
     preset's geometry on every stage (`GEOMETRY_FIELDS`); start / bounds: per parameter or group name;
     band_hz: optional (lo, hi) band of the RMS [Hz]; orders: input-shaft orders whose
-    amplitudes are targets (amp_o<K>), weighted by order_weight; method: "adam", "lbfgs"
+    amplitudes are targets (amp_o<K>), weighted by order_weight (one number, or one per order:
+    0 reports an order without fitting it); method: "adam", "lbfgs"
     or "profile"; learning_rate (adam), max_iter, tol (relative loss decrease), patience
     (iterations without it) of the early stopping; progress: a progress bar.
     """
@@ -93,7 +108,7 @@ class CalibrationConfig:
     bounds: Optional[dict] = None
     band_hz: Optional[tuple] = None
     orders: tuple = ()
-    order_weight: float = 1.0
+    order_weight: Union[float, tuple] = 1.0
     method: str = "adam"
     learning_rate: float = 0.05
     max_iter: int = 300
@@ -115,7 +130,13 @@ class CalibrationConfig:
         check_seed(self.seed)
         _checks.number("learning_rate", self.learning_rate, 0.0, None, lo_open=True)
         _checks.number("tol", self.tol, 0.0, None)
-        _checks.number("order_weight", self.order_weight, 0.0, None)
+        if isinstance(self.order_weight, (tuple, list)):
+            _checks.number_list("order_weight", list(self.order_weight), 0.0, None, unique=False)
+            if len(self.order_weight) != len(self.orders):
+                raise ValueError(f"order_weight has {len(self.order_weight)} entries; give one number or one per "
+                                 f"order ({len(self.orders)})")
+        else:
+            _checks.number("order_weight", self.order_weight, 0.0, None)
         _checks.flag("progress", self.progress)
         if self.orders:
             _checks.number_list("orders", list(self.orders), 0.0, None, lo_open=True)

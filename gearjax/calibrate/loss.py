@@ -4,12 +4,11 @@ Predictions per operating point p and channel c, from the combination coefficien
 of the basis (`gearjax.calibrate.basis`), the gains g_c and the noise floors n_c:
 RMS^2 = g_c^2 mean_draws(c_p^T G c_p) + n_c^2 (draws power-averaged) and order amplitude
 A = g_c sqrt(mean_draws |c_p^T P|^2). The loss is the mean squared log-RMS residual over
-(point, channel) plus `order_weight` times the mean squared log-amplitude residual
-(scaled to the same count).
+(point, channel) plus the mean over order targets of `order_weight` (per order) times
+the squared log-amplitude residual (scaled to the same count).
 """
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 import equinox as eqx
@@ -39,7 +38,7 @@ class Objective(eqx.Module):
     rms_index: tuple = eqx.field(static=True)
     amp_index: tuple = eqx.field(static=True)
     split_terms: bool = eqx.field(static=True)
-    order_weight: float = eqx.field(static=True)
+    order_weight: tuple = eqx.field(static=True)         # per order
     held_torques: tuple = eqx.field(static=True)         # (label, N m) pairs held fixed (free torque)
 
     def __init__(self, targets: Targets, params: Parameters, split_terms: bool, order_weight: float = 1.0,
@@ -56,7 +55,8 @@ class Objective(eqx.Module):
         self.rms_index = tuple(int(i) for i in np.flatnonzero(m))
         self.amp_index = tuple(int(i) for i in np.flatnonzero(ma))
         self.split_terms = bool(split_terms)
-        self.order_weight = float(order_weight)
+        ow = order_weight if isinstance(order_weight, (tuple, list)) else (order_weight,) * len(targets.orders)
+        self.order_weight = tuple(float(w) for w in ow)
         self.held_torques = tuple(sorted((str(k), float(t)) for k, t in (held_torques or {}).items()))
 
     @property
@@ -99,7 +99,8 @@ class Objective(eqx.Module):
         r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
         if not self.amp_index:
             return r
-        w = math.sqrt(self.order_weight * self.n_rms / len(self.amp_index))
+        n_o = len(self.order_weight)
+        w = np.sqrt(np.array([self.order_weight[i % n_o] for i in self.amp_index]) * self.n_rms / len(self.amp_index))
         ra = la.reshape(-1)[jnp.asarray(self.amp_index)] - self.log_amp
         return jnp.concatenate([r, w * ra])
 

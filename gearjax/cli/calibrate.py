@@ -30,6 +30,20 @@ def _parse_torques(items) -> dict:
     return out
 
 
+def _parse_geometry(items) -> dict:
+    """--geometry FIELD=VALUE items -> {field: float} (fields checked by the config)."""
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise ValueError(f"--geometry {it!r} must be FIELD=VALUE (e.g. module_mm=2.5)")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise ValueError(f"--geometry {it!r}: {v!r} is not a number") from None
+    return out
+
+
 def _split(text: Optional[str]) -> tuple:
     return tuple(s.strip() for s in (text or "").split(",") if s.strip())
 
@@ -71,6 +85,13 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
               out: Path = typer.Option(..., "--out", help="Fit JSON (written atomically)."),
               plot: Optional[Path] = typer.Option(None, "--plot", help="PNG: measured vs fitted."),
               torque: Optional[List[str]] = typer.Option(None, "--torque", help="LABEL=NM per load label (repeat)."),
+              hold_torque: Optional[str] = typer.Option(None, "--hold-torque",
+                                                        help="Comma list of labels whose --torque stays fixed "
+                                                             "when torque is free."),
+              geometry: Optional[List[str]] = typer.Option(None, "--geometry",
+                                                           help="FIELD=VALUE on every stage (repeat): module_mm, "
+                                                                "helix_angle_deg, face_width_mm, pressure_angle_deg."),
+              oversample: int = typer.Option(1, "--oversample", help="Integrate q x finer, low-pass (anti-alias)."),
               channels: Optional[str] = typer.Option(None, "--channels", help="Comma list of channels."),
               orders: Optional[str] = typer.Option(None, "--orders", help="Comma list of order targets (amp_oK)."),
               grade: int = typer.Option(7, "--grade", help="Quality grade of the profile errors."),
@@ -94,7 +115,8 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
         raise ValueError(f"--measured {measured}: file not found")
     cfg = CalibrationConfig(preset=preset, free=_split(free), grade=grade, damping_frame=damping_frame, fs_hz=fs_hz,
                             duration_s=duration_s, settle_s=settle_s, draws=draws, seed=seed, method=method,
-                            max_iter=max_iter,
+                            max_iter=max_iter, oversample=oversample, hold_torques=_split(hold_torque),
+                            geometry=_parse_geometry(geometry) or None,
                             torques=_parse_torques(torque) or None, channels=_split(channels) or None,
                             orders=_orders(orders), progress=not as_json).check()
     res = _calibrate(measured, cfg)

@@ -173,6 +173,19 @@ def amp_column(order: int, side: int = 0) -> str:
     return f"amp_o{order}" + ("" if side == 0 else f"_{'m' if side < 0 else 'p'}{abs(side)}")
 
 
+def measured_table(path=None) -> pd.DataFrame:
+    """The shipped summary table (`phm09_measured.csv`, or `path`) with each first-sideband
+    column also named by its order (amp_o8_m1 -> amp_o7, amp_o16_p1 -> amp_o17): the
+    amp_o<K> form that `gearjax.calibrate` reads as order targets."""
+    df = pd.read_csv(Path(__file__).with_name("phm09_measured.csv") if path is None else path, comment="#")
+    ren = {}
+    for k in TABLE_ORDERS:
+        for side in (-1, 1):
+            if amp_column(k, side) in df.columns:
+                ren[amp_column(k, side)] = f"amp_o{k + side}"
+    return df.rename(columns=ren)
+
+
 def summarise_run(ds: xr.Dataset, *, orders=TABLE_ORDERS,
                   samples_per_rev: int = TABLE_SAMPLES_PER_REV) -> list[dict]:
     """One table row per accelerometer channel of a loaded run.
