@@ -125,9 +125,9 @@ plt.show()
 #
 # The load of the PHM09 records is not published. If the calibration of notebook 06 has
 # been run (`gearjax/data/phm09_fit.json`), the **calibrated model** is simulated
-# (`gearjax.calibrate.calibrated_model`: the fit's damping, damping frame, error scale,
-# torque of the "High" label and channel gains; the fit's error scale and gain go
-# together: RMS ~ gain x error scale); otherwise the uncalibrated model (3.5 N m, the
+# (`gearjax.calibrate.calibrated_model`: the fit's geometry, damping, damping frame, error
+# scale, torque of the "High" label, channel gains and noise floors; simulated at Q x the
+# rate without the fit's own oversampling, and decimated here); otherwise the uncalibrated model (3.5 N m, the
 # assumed torque of the "High" label in notebook 06, zeta 0.05, DIN7, gain 1).
 # The simulated record is 15 input revolutions (fast) or 60 (full): 15 is the train's
 # whole period with profile errors (hunting periods: 3 input revolutions for 16:48,
@@ -141,7 +141,7 @@ fit = json.loads(fit_path.read_text()) if fit_path.is_file() else None
 DUR_P = (15 if FAST else 60) / SPEED
 CH = ("input", "output")
 if fit is not None:
-    model = calibrated_model({**fit, "fs_hz": Q * FS, "duration_s": DUR_P + PAD})
+    model = calibrated_model({**fit, "fs_hz": Q * FS, "duration_s": DUR_P + PAD, "oversample": 1})   # decimated below
     rp = model.simulate(SPEED, load_label="High", draws=1, seed=0)
     sim_p = {ch: band_limited(rp.channels[ch][0]) for ch in CH}
     print(f"calibrated model of {fit_path.name}: torque High {model.torque_nm_per_label['High']:.3g} N m, "

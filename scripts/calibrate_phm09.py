@@ -1,19 +1,47 @@
-"""Calibrate `phm09_helical` to the measured PHM09 helical-1 RMS table (issue 7).
+"""Bounded, load-aware calibration of `phm09_helical` to the measured PHM09 helical-1 table
+(issue 17 items 2-4): RMS and mesh-order amplitudes of both accelerometers at 30/40/50 Hz
+and both load labels; geometry by a profile scan; load ratios; leave-one-speed-out.
 
-Measured: gearjax/data/phm09_measured.csv (rms_g: mean-removed, full band 0-33 kHz of
-the 66.7 kHz records; the band 0-20 kHz that the 40 kHz model resolves holds > 99 % of
-it: raw-data check 0.3-0.6 % lower RMS, so no band-limiting is applied).
-Loads: the heavier load is the "Low" label (slower, louder; see phm09_measured.csv).
-Torques are assumed (free with --free ...,torque): an assumed nominal output
-torque T_NOM for "Low" and mean inferred_relative_torque x T_NOM for "High".
-Writes gearjax/data/phm09_fit.json (fit + leave-one-speed-out check).
+Measured: gearjax/data/phm09_measured.csv (rms_g: mean removed, 0-33 kHz; amp_oK: order
+amplitudes, g 0-peak, at input-shaft order K; amp_oK_m1/_p1 are orders K -/+ 1). Targets:
+the RMS (weight 1) and the orders 15, 16, 17 (the stage-1 mesh, 16 teeth, and its first
+input-order sidebands; weight 0.03 each, `--order-weight`); the orders 7, 8, 9 (the stage-2
+mesh, 24 teeth at 1/3 of the input speed, and its sidebands) are reported with weight 0:
+the model puts 10-1000x less at them than measured at every geometry of the scan, since its
+sensors are wheel-centre accelerations with no housing to carry stage-2 vibration to them
+(docs/calibration.md), so fitting them would only pull the other parameters. Raising the
+stage-1 order weight moves the orders little and the RMS much (docs/calibration.md).
+Teeth as published (16:48, 24:40).
 
-    python scripts/calibrate_phm09.py [--out FIT.json] [--free damping,error_scale,gain,torque]
+Bounds (each a physical range, not a fitting convenience):
+- normal module 1.75-3 mm: the 16-tooth pinion on its 10 mm bore needs m_n >= 1.6 mm
+  (root radius > bore / 0.95); 3 mm is the top of the issue's range;
+- helix angle 10-30 deg: the usual range of industrial helical gears;
+- both stages share module and helix angle: with 16 + 48 = 24 + 40 teeth they then have the
+  same centre distance, the layout of a coaxial two-stage box;
+- damping ratio 0.01-0.1 (modal, elastic: it does not brake the rotation);
+- error scale 0.33-2.0 of the DIN 7 tolerances (bgu vectors): the DIN grades 4-9
+  (f_Ha 3 -> 18 um against 9 um at grade 7);
+- gains 0.1-10 per channel: the path from a wheel centre to a sensor on the shaft's
+  retaining plate below the housing's resonances (no more than an order of magnitude);
+- noise floors 0.001-0.3 g per channel: background (motor, bearings, electronics) below
+  the quietest measured RMS (0.34 g);
+- torque: the heavy label ("Low": slower, louder) is HELD at T_HEAVY = 100 N m at the
+  output (an assumption: the challenge publishes no torque; 20 N m at the input, 3.8 kW at
+  30 Hz). The model is linear in (load, error scale), and the damping frame "elastic" has
+  no load-free drag, so (gains, torques, error scale) -> (gains / c, c torques, c scale) leaves
+  every prediction unchanged: one torque must be given, and the data fix the others
+  relative to it. The light label's torque is free in 0.5 N m - T_HEAVY.
+
+Writes gearjax/data/phm09_fit.json (the fit, the geometry scan, identifiability, load
+ratios and leave-one-speed-out).
+
+    python scripts/calibrate_phm09.py [--out FIT.json] [--order-weight W[,W...]] [--modules ...]
+        [--helices ...] [--face-widths ...] [--no-loso]
 """
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import time
 from pathlib import Path
@@ -23,71 +51,168 @@ import pandas as pd
 
 import gearjax  # noqa: F401
 from gearjax.calibrate import CalibrationConfig, calibrate
+from gearjax.calibrate.problem import CalibrationProblem
+from gearjax.calibrate.scan import geometry_grid, scan_geometry
+from gearjax.data.phm09 import measured_table
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLE = ROOT / "gearjax" / "data" / "phm09_measured.csv"
-T_NOM = 25.0    # N m at the output shaft for the heavy ("Low") label: assumed (~0.8 kW at 30 Hz input)
+T_HEAVY = 100.0             # N m at the output for the heavy ("Low") label: held (module doc)
+HEAVY, LIGHT = "Low", "High"
+ORDERS = (7.0, 8.0, 9.0, 15.0, 16.0, 17.0)
+MODULES_MM = (1.75, 2.0, 2.5, 3.0)
+HELIX_DEG = (10.0, 15.0, 20.0, 25.0, 30.0)
+BOUNDS = {"damping": (0.01, 0.1), "error_scale": (0.33, 2.0), "f_Ha": (0.33, 2.0), "f_f": (0.33, 2.0),
+          "random": (0.33, 2.0), "gain": (0.1, 10.0), "noise": (1e-3, 0.3), "torque": (0.5, T_HEAVY)}
+
+
+def config(a) -> CalibrationConfig:
+    errors = ("f_Ha", "f_f", "random") if a.split_terms else ("error_scale",)
+    return CalibrationConfig(
+        preset="phm09_helical", free=("damping",) + errors + ("gain", "torque", "noise"),
+        channels=("input", "output"), grade=7, source="bgu", fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle,
+        oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: 0.15 * T_HEAVY},
+        hold_torques=(HEAVY,), bounds=BOUNDS, start={"damping": 0.05, "gain": 1.0, "noise": 0.05},
+        orders=a.orders, order_weight=a.order_weight, damping_groups=a.damping_groups, method="profile",
+        max_iter=a.max_iter, progress=False)
+
+
+def fit(df: pd.DataFrame, cfg: CalibrationConfig, grid: list, log=print):
+    """Geometry scan at the start damping, then the damping-profiled fit at the best geometry."""
+    prob = CalibrationProblem(df, cfg)
+    scan, best, _ = scan_geometry(prob, grid)
+    geom = {k: float(scan.loc[scan["loss"].idxmin(), k]) for k in grid[0]}
+    log(f"  scan: best {geom}, loss {scan['loss'].min():.4f} (worst {scan['loss'].max():.4f})")
+    res = calibrate(None, problem=best)
+    return res, scan, geom, best
+
+
+def order_table(prob, res) -> pd.DataFrame:
+    """Measured and fitted order amplitudes [g, 0-peak] per point, channel and order."""
+    u = prob.to_u(np.array([res.values[n] for n in prob.names]))
+    G, P = prob.gram(u)
+    _, la = prob.objective.predictions(u, G, P)
+    la, meas = np.asarray(la), prob.targets.log_amp
+    rows = []
+    for i, p in prob.points.iterrows():
+        for c, ch in enumerate(prob.channels):
+            for o, k in enumerate(prob.targets.orders):
+                rows.append({"speed_rps": p.speed_rps, "load_label": p.load_label, "channel": ch, "order": k,
+                             "measured_g": math.exp(meas[i, c, o]), "fitted_g": math.exp(la[i, c, o])})
+    t = pd.DataFrame(rows)
+    t["log_residual"] = np.log(t["fitted_g"] / t["measured_g"])
+    return t
+
+
+def identifiability(res) -> dict:
+    """Eigen-decomposition of the Gauss-Newton matrix J^T J in log-parameters: the
+    combinations the data determine (large eigenvalues) and those they do not."""
+    H = np.asarray(res.gn_hessian_log)
+    if not np.all(np.isfinite(H)):
+        return {"condition": float("inf"), "combinations": [], "note": "J^T J not finite"}
+    w, V = np.linalg.eigh(H)
+    combos = []
+    for i in np.argsort(w)[::-1]:
+        v = V[:, i] / np.max(np.abs(V[:, i]))
+        terms = {n: round(float(c), 3) for n, c in zip(res.names, v) if abs(c) > 0.1}
+        combos.append({"eigenvalue": float(w[i]), "log_combination": terms})
+    return {"condition": float(w.max() / max(w.min(), 1e-300)), "combinations": combos}
+
+
+def load_ratios(points: pd.DataFrame) -> pd.DataFrame:
+    """Heavy / light RMS ratio per speed and channel, measured and fitted."""
+    rows = []
+    for (s, ch), g in points.groupby(["speed_rps", "channel"]):
+        h, lt = g[g["load_label"] == HEAVY].iloc[0], g[g["load_label"] == LIGHT].iloc[0]
+        m, f = h.measured_rms_g / lt.measured_rms_g, h.fitted_rms_g / lt.fitted_rms_g
+        rows.append({"speed_rps": s, "channel": ch, "measured_ratio": m, "fitted_ratio": f, "rel_error": f / m - 1})
+    return pd.DataFrame(rows)
+
+
+def _floats(text: str) -> tuple:
+    return tuple(float(k) for k in text.split(",") if k.strip())
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "gearjax" / "data" / "phm09_fit.json"))
-    ap.add_argument("--free", default="damping,error_scale,gain")
     ap.add_argument("--fs", type=float, default=40_000.0)
-    ap.add_argument("--duration", type=float, default=0.04)
+    ap.add_argument("--oversample", type=int, default=2)
+    ap.add_argument("--duration", type=float, default=0.1)
     ap.add_argument("--settle", type=float, default=0.04)
     ap.add_argument("--draws", type=int, default=2)
+    ap.add_argument("--order-weight", default="0,0,0,0.03,0.03,0.03",
+                    help="one weight, or one per order (0: reported, not fitted)")
+    ap.add_argument("--orders", default=",".join(f"{k:g}" for k in ORDERS),
+                    help="input-shaft orders fitted (comma separated; empty: RMS only)")
+    ap.add_argument("--damping-groups", type=int, default=1)
+    ap.add_argument("--split-terms", action="store_true", help="one scale per error term (f_Ha, f_f, random)")
+    ap.add_argument("--modules", default=",".join(f"{v:g}" for v in MODULES_MM), help="module grid [mm]")
+    ap.add_argument("--helices", default=",".join(f"{v:g}" for v in HELIX_DEG), help="helix-angle grid [deg]")
+    ap.add_argument("--face-widths", default="", help="face-width grid [mm] (empty: the preset's 20 mm)")
+    ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--no-loso", action="store_true")
     a = ap.parse_args(argv)
+    a.orders = _floats(a.orders)
+    w = _floats(a.order_weight)
+    a.order_weight = w[0] if len(w) == 1 else w
     t0 = time.perf_counter()
-    df = pd.read_csv(TABLE, comment="#")
-    rel = df.groupby("load_label")["inferred_relative_torque"].mean()
-    torques = {lab: float(T_NOM * rel[lab]) for lab in rel.index}
-    free = tuple(a.free.split(","))
-    cfg = CalibrationConfig(preset="phm09_helical", free=free, channels=("input", "output"), grade=7, source="bgu",
-                            fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle, draws=a.draws, seed=0,
-                            torques=torques, method="profile", max_iter=15, progress=True)
-    res = calibrate(df, cfg)
-    print("history", [round(v, 6) for v in res.loss_history], flush=True)
-    print(f"fit: loss {res.loss:.4g}, {res.iterations} outer iterations, {res.n_solves} solves, {res.wall_s:.1f} s")
+    df = measured_table()
+    cfg = config(a)
+    axes = {"module_mm": _floats(a.modules), "helix_angle_deg": _floats(a.helices)}
+    if _floats(a.face_widths):
+        axes["face_width_mm"] = _floats(a.face_widths)
+    grid = geometry_grid(**axes)
+    print(f"fit: {len(grid)} geometries, then damping", flush=True)
+    res, scan, geom, prob = fit(df, cfg, grid)
+    t_fit = time.perf_counter() - t0
+    print(f"fit: loss {res.loss:.4g}, {res.iterations} outer iterations, {res.n_solves} solves, {t_fit:.1f} s")
     for n in res.names:
-        print(f"  {n:18s} {res.values[n]:.4g} +- {res.std_errors[n]:.2g}")
-    print(f"  Gauss-Newton condition (log-parameters): {res.hessian_condition:.3g}")
-    print(res.residuals.to_string(index=False))
-    out = {}
-    out["assumptions"] = {
-        "T_nom_output_nm_heavy_label": T_NOM, "torque_start": torques,
-        "heavy_label": "Low (slower by ~0.5 Hz, ~1.8x input RMS: labels look swapped)",
-        "measured_rms": "rms_g of phm09_measured.csv (mean removed, 0-33 kHz); the 0-20 kHz model band holds "
-                        "99.4-99.7 % of it (raw data), not band-limited",
-        "speed": "nominal speed (30/40/50 Hz) used in the model; measured is 0.2-1.3 % lower",
-        "grade": "DIN 7 (bgu source) nominal, scaled by the fitted error_scale",
-    }
-    loso = []
+        print(f"  {n:14s} {res.values[n]:.4g} +- {res.std_errors[n]:.2g}")
+    print(f"  geometry {geom}; Gauss-Newton condition (log-parameters) {res.hessian_condition:.3g}")
+    pts = res.residuals
+    print(pts.to_string(index=False))
+    ratios = load_ratios(pts)
+    print(ratios.to_string(index=False))
+    orders = order_table(prob, res) if cfg.orders else pd.DataFrame()
+    if cfg.orders:
+        print(orders.groupby("order")["log_residual"].agg(["median", "min", "max"]).to_string())
+    ident = identifiability(res)
+    for c in ident["combinations"]:
+        print(f"  eig {c['eigenvalue']:.3g}: {c['log_combination']}")
+    out = {"assumptions": {
+        "T_output_nm_heavy_label_held": T_HEAVY, "heavy_label": HEAVY, "bounds": BOUNDS,
+        "geometry_grid": axes,
+        "orders": a.orders, "order_weight": a.order_weight,
+        "measured_rms": "rms_g of phm09_measured.csv (mean removed, 0-33 kHz)",
+        "speed": "nominal speed (30/40/50 Hz) used in the model; measured is 0.2-1.3 % lower"},
+        "geometry_scan": scan.to_dict(orient="records"), "identifiability": ident,
+        "load_ratios": ratios.to_dict(orient="records"), "order_points": orders.to_dict(orient="records"),
+        "fit_wall_s": t_fit}
     if not a.no_loso:
+        loso = []
         for s_out in sorted(df["nominal_speed_hz"].unique()):
             tr = df[df["nominal_speed_hz"] != s_out]
-            r2 = calibrate(tr, dataclasses.replace(cfg, progress=False))
+            r2, _, g2, _ = fit(tr, cfg, grid, log=lambda m: print(f"LOSO {s_out:g} Hz" + m))
             model = r2.model()
             te = df[df["nominal_speed_hz"] == s_out].groupby(["load_label", "channel"])["rms_g"] \
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))
-            for lab in sorted(df["load_label"].unique()):
+            for lab in (HEAVY, LIGHT):
                 p = model.predict_rms(float(s_out), load_label=lab, draws=a.draws, seed=0)
                 for ch in ("input", "output"):
                     m = te[(lab, ch)]
                     loso.append({"left_out_speed_hz": float(s_out), "load_label": lab, "channel": ch,
-                                 "measured_rms_g": m, "predicted_rms_g": p[ch],
-                                 "log_error": math.log(p[ch] / m)})
-            print(f"LOSO {s_out:g} Hz: fit loss {r2.loss:.3g}; values " +
-                  ", ".join(f"{k}={v:.3g}" for k, v in r2.values.items()))
+                                 "geometry": g2, "measured_rms_g": m, "predicted_rms_g": p[ch],
+                                 "rel_error": p[ch] / m - 1, "log_error": math.log(p[ch] / m)})
+            print(f"LOSO {s_out:g} Hz: fit loss {r2.loss:.3g}; " +
+                  ", ".join(f"{k}={v:.3g}" for k, v in r2.values.items()), flush=True)
         ld = pd.DataFrame(loso)
-        print(ld.to_string(index=False))
+        print(ld.drop(columns="geometry").to_string(index=False))
         out["leave_one_speed_out"] = {"rows": ld.to_dict(orient="records"),
-                                      "mean_abs_log_error": float(ld["log_error"].abs().mean()),
-                                      "max_abs_log_error": float(ld["log_error"].abs().max())}
+                                      "max_abs_rel_error": float(ld["rel_error"].abs().max()),
+                                      "mean_abs_log_error": float(ld["log_error"].abs().mean())}
     out["script_wall_s"] = time.perf_counter() - t0
     res.save(a.out, extra=out)
-    print(f"wrote {a.out}; mean |log error| {res.metrics['mean_abs_log_error']:.4f}; "
+    print(f"wrote {a.out}; mean |log error| {res.metrics['mean_abs_log_error']:.4f}; fit {t_fit:.1f} s; "
           f"end-to-end {out['script_wall_s']:.1f} s")
 
 

@@ -37,7 +37,7 @@ ORDERS = {40: 8, 80: 16}            # output order -> input order
 
 def simulated(fit: dict, speed: float, label: str, draws: int) -> dict:
     dur = REVS / speed + (2 * TRIM + 2) / FS
-    model = calibrated_model({**fit, "fs_hz": Q * FS, "duration_s": dur})
+    model = calibrated_model({**fit, "fs_hz": Q * FS, "duration_s": dur, "oversample": 1})   # decimated here
     r = model.simulate(speed, load_label=label, draws=draws, seed=0)
     out = {}
     for ch, y in r.channels.items():

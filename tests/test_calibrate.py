@@ -97,7 +97,11 @@ def test_phm09_fit_predicts_stored_points(phm09_fit):
     model (same draws): they agree to ~2e-9 (round-off of the two routes), so 1e-6."""
     fit, pts = phm09_fit
     model = calibrated_model(FIT)
-    assert "damping_frame" not in fit and model.damping_frame == "absolute"   # the frame of fits before the key
+    assert model.damping_frame == fit["damping_frame"] == "elastic"
+    legacy = {k: v for k, v in fit.items() if k != "damping_frame"}
+    assert calibrated_model(legacy).damping_frame == "absolute"             # the frame of fits before the key
+    assert model.simulator.oversample == fit["oversample"]
+    assert [st.geometry.module_mm for st in model.simulator.train.stages] == [fit["geometry"]["module_mm"]] * 2
     assert model.torque_nm_per_label == fit["torque_nm_per_label"] and model.gains == fit["gain"]
     res = model.simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
     assert res.load_nm == fit["torque_nm_per_label"]["High"] and set(res.channels) == set(fit["gain"])
@@ -115,14 +119,15 @@ def test_noise_floor_adds_in_power(phm09_fit):
     fit, pts = phm09_fit
     noisy = calibrated_model({**fit, "noise_g": {"input": 0.3, "output": 0.0}})
     res = noisy.simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
-    clean = calibrated_model(fit).simulate(40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
+    clean = calibrated_model({**fit, "noise_g": {"input": 0.0, "output": 0.0}}).simulate(
+        40.0, load_label="High", draws=fit["draws"], seed=fit["seed"])
     p_noisy, p_clean = np.var(res.channels["input"], -1), np.var(clean.channels["input"], -1)
     np.testing.assert_allclose(p_noisy, p_clean + 0.3 ** 2, rtol=1e-6)
     np.testing.assert_array_equal(res.channels["output"], clean.channels["output"])
     noise = res.channels["input"] - clean.channels["input"]
     assert np.all(np.abs(noise.std(-1) / 0.3 - 1) < 1e-9)
-    assert res.meta["predicted_rms_g"]["input"] == pytest.approx(math.sqrt(pts["input"]["fitted_rms_g"] ** 2 + 0.09),
-                                                                 rel=1e-6)
+    gear_power = pts["input"]["fitted_rms_g"] ** 2 - fit["noise_g"]["input"] ** 2     # the fit's floor removed
+    assert res.meta["predicted_rms_g"]["input"] == pytest.approx(math.sqrt(gear_power + 0.09), rel=1e-6)
 
 
 def test_cli_simulate_params(tmp_path, capsys, phm09_fit):
@@ -213,6 +218,12 @@ def test_cli_bad_input_exit_2(tmp_path, capsys):
     assert "--out" in _err(capsys) and not (tmp_path / "absent").exists()
     assert main([*args, "--out", str(tmp_path / "f.json"), "--plot", str(tmp_path)]) == 2
     assert "--plot" in _err(capsys) and not (tmp_path / "f.json").exists()
+    assert main([*args, "--geometry", "module_mm", "--out", str(tmp_path / "f.json")]) == 2
+    assert "--geometry 'module_mm' must be FIELD=VALUE" in _err(capsys)
+    assert main([*args, "--geometry", "teeth_gear=30", "--out", str(tmp_path / "f.json")]) == 2
+    assert "geometry: 'teeth_gear' is not one of" in _err(capsys)
+    assert main([*args, "--hold-torque", "5Nm", "--out", str(tmp_path / "f.json")]) == 2
+    assert "hold_torques: label '5Nm' has no torque" in _err(capsys) and not (tmp_path / "f.json").exists()
     sim = ["simulate", "--params", str(FIT), "--preset", "phm09_helical", "--speed-rps", "40"]
     assert main([*sim, "--load-label", "Bogus"]) == 2
     assert "load_label = 'Bogus'" in _err(capsys)

@@ -73,6 +73,7 @@ CHECKS = {
     "03": lambda t: len(_numbers(r"RMS ideal ([\d.]+) g", t)) == 3,
     "04": lambda t: "STUDY TIME" in t and "largest DIN7 jump" in t,
     "05": lambda t: "khk:" in t and "phm09 simulated" in t,
+    "06": lambda t: "geometry scan: 2 points" in t and "load ratios: max |rel error|" in t,
 }
 
 

@@ -84,7 +84,11 @@ class Objective(eqx.Module):
 
     def predictions(self, u, G, P):
         """log RMS (P, C) and log order amplitudes (P, C, O) of the points."""
-        v = self.params.values(u)
+        return self.predictions_x(self.params.to_x(u), G, P)
+
+    def predictions_x(self, x, G, P):
+        """`predictions` of the parameter values x (order `params.names`) themselves."""
+        v = {n: x[i] for i, n in enumerate(self.params.names)}
         c, g = self.coefficients(v)
         si = jnp.asarray(self.point_speed)
         pw = jnp.einsum("pa,pdcab,pb->pdc", c, G[si], c).mean(axis=1)
@@ -95,7 +99,12 @@ class Objective(eqx.Module):
 
     def residuals(self, u, G, P):
         """Residuals: log-RMS ones (model - measured), then the weighted order ones."""
-        lr, la = self.predictions(u, G, P)
+        return self.residuals_x(self.params.to_x(u), G, P)
+
+    def residuals_x(self, x, G, P):
+        """`residuals` of the parameter values x themselves (smooth where x sits on a bound,
+        where the sigmoid-log map of u is singular)."""
+        lr, la = self.predictions_x(x, G, P)
         r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
         if not self.amp_index:
             return r

@@ -40,14 +40,22 @@ def _jacobian(prob: CalibrationProblem, u) -> tuple:
     par, obj = prob.params, prob.objective
     lx = jnp.log(par.to_x(u))
     G, P = prob.gram(u)
-    J = np.array(jax.jacfwd(lambda l: obj.residuals(par.to_u(jnp.exp(l)), G, P))(lx))
+    J = np.array(jax.jacfwd(lambda l: obj.residuals_x(jnp.exp(l), G, P))(lx))
+    r0 = np.asarray(obj.residuals(u, G, P))
     for i in par.index("damping"):
-        cols = []
-        for sgn in (1.0, -1.0):
-            up = par.to_u(jnp.exp(lx.at[i].add(sgn * _LOG_STEP)))
-            cols.append(np.asarray(obj.residuals(up, *prob.gram(up))))
-        J[:, i] = (cols[0] - cols[1]) / (2 * _LOG_STEP)
-    return J, np.asarray(obj.residuals(u, G, P))
+        # central differences, one-sided where a step would leave the bounds (a fit on its bound)
+        lo, hi = math.log(par.lo[i]), math.log(par.hi[i])
+        steps = [d for d in (_LOG_STEP, -_LOG_STEP) if lo < float(lx[i]) + d < hi]
+        cols = {}
+        for d in steps:
+            up = par.to_u(jnp.exp(lx.at[i].add(d)))
+            cols[d] = np.asarray(obj.residuals(up, *prob.gram(up)))
+        if len(cols) == 2:
+            J[:, i] = (cols[_LOG_STEP] - cols[-_LOG_STEP]) / (2 * _LOG_STEP)
+        else:
+            (d, c), = cols.items()
+            J[:, i] = (c - r0) / d
+    return J, r0
 
 
 def gauss_newton(prob: CalibrationProblem, u) -> GaussNewton:
