@@ -22,8 +22,6 @@ GEOMETRY_FIELDS = {"module_mm": (0.2, 50.0), "helix_angle_deg": (0.0, 45.0), "fa
 def check_geometry(geometry: Optional[dict]) -> dict:
     """The geometry overrides as {field: float} (ValueError naming an unknown field or a value
     outside its range)."""
-    from .. import _checks
-
     out = {}
     for k, v in dict(geometry or {}).items():
         field, _, stage = str(k).partition("@")

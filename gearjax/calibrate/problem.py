@@ -138,7 +138,8 @@ class CalibrationProblem:
         """A copy for other geometry overrides (applied to every stage): its own assembly and
         profile-error draws (same keys), solved on `template` (a Simulator of this problem's
         structure, default this problem's, with enough squarings: `Simulator.with_squarings`)
-        so that the compiled basis and loss are reused."""
+        so that the compiled basis and loss are reused. The copy's `basis.sim` keeps the
+        template's static train (it only checks and draws; the draws here are `own`'s)."""
         cfg = dataclasses.replace(self.config, geometry=geometry).check()
         own = self.simulator_for(geometry)
         template = self.basis.sim if template is None else template
