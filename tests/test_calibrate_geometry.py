@@ -151,3 +151,24 @@ def test_per_order_weights():
     assert float(both.loss(u)) > float(rms_only.loss(u)) * (1 + 1e-3)
     with pytest.raises(ValueError, match="order_weight has 3 entries"):
         CalibrationConfig(**BASE, orders=(17.0, 34.0), order_weight=(0.0, 0.4, 1.0)).check()
+
+
+def test_gradients_of_torque_noise_and_damping_groups_match_finite_differences():
+    """Issue 17 item 1 for the calibration's own parameter classes: d loss / du by AD
+    (the loss's gradient chained with the VJP of the basis solves) equals Richardson
+    central differences to 1e-4 for two damping groups, the error scale, the gain, a
+    label's torque (the other label held), the noise floor, with an order target."""
+    from _fd import richardson
+
+    t = _table(rms=0.05)
+    t["amp_o17"] = 0.01
+    cfg = CalibrationConfig(**{**BASE, "free": ("damping", "error_scale", "gain", "torque", "noise")},
+                            damping_groups=2, torques={"20Nm": 20.0, "5Nm": 7.0}, hold_torques=("20Nm",),
+                            orders=(17.0,), order_weight=0.5, start={"noise": 0.02})
+    prob = CalibrationProblem(t, cfg)
+    assert prob.names == ("damping_0", "damping_1", "error_scale", "gain_vertical", "torque_5Nm", "noise_vertical")
+    u = prob.u0 + 0.1
+    _, g = prob.value_and_grad(u)
+    for i, name in enumerate(prob.names):
+        fd = richardson(lambda s: float(prob.loss(u.at[i].add(s))), 1e-2)
+        assert abs(float(g[i]) - fd) <= 1e-4 * abs(fd), (name, float(g[i]), fd)
