@@ -17,30 +17,17 @@ _MEASURED_HELP = ("CSV, one row per record and channel: the input-shaft speed [r
                   "optional amp_o<K> [g] (order K amplitude).")
 
 
-def _parse_torques(items) -> dict:
+def _parse_pairs(items, flag: str, form: str) -> dict:
+    """Repeated `flag` KEY=NUMBER items -> {key: float} (form: the usage shown on error)."""
     out = {}
     for it in items or []:
         if "=" not in it:
-            raise ValueError(f"--torque {it!r} must be LABEL=NM")
+            raise ValueError(f"{flag} {it!r} must be {form}")
         k, v = it.split("=", 1)
         try:
             out[k.strip()] = float(v)
         except ValueError:
-            raise ValueError(f"--torque {it!r}: {v!r} is not a number") from None
-    return out
-
-
-def _parse_geometry(items) -> dict:
-    """--geometry FIELD=VALUE items -> {field: float} (fields checked by the config)."""
-    out = {}
-    for it in items or []:
-        if "=" not in it:
-            raise ValueError(f"--geometry {it!r} must be FIELD=VALUE (e.g. module_mm=2.5)")
-        k, v = it.split("=", 1)
-        try:
-            out[k.strip()] = float(v)
-        except ValueError:
-            raise ValueError(f"--geometry {it!r}: {v!r} is not a number") from None
+            raise ValueError(f"{flag} {it!r}: {v!r} is not a number") from None
     return out
 
 
@@ -116,8 +103,8 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
     cfg = CalibrationConfig(preset=preset, free=_split(free), grade=grade, damping_frame=damping_frame, fs_hz=fs_hz,
                             duration_s=duration_s, settle_s=settle_s, draws=draws, seed=seed, method=method,
                             max_iter=max_iter, oversample=oversample, hold_torques=_split(hold_torque),
-                            geometry=_parse_geometry(geometry) or None,
-                            torques=_parse_torques(torque) or None, channels=_split(channels) or None,
+                            geometry=_parse_pairs(geometry, "--geometry", "FIELD=VALUE (e.g. module_mm=2.5)") or None,
+                            torques=_parse_pairs(torque, "--torque", "LABEL=NM") or None, channels=_split(channels) or None,
                             orders=_orders(orders), progress=not as_json).check()
     res = _calibrate(measured, cfg)
     res.save(out)
