@@ -127,8 +127,8 @@ plt.show()
 # been run (`gearjax/data/phm09_fit.json`), the **calibrated model** is simulated
 # (`gearjax.calibrate.calibrated_model`: the fit's geometry, damping, damping frame, error
 # scale, torque of the "High" label, channel gains and noise floors; simulated at Q x the
-# rate without the fit's own oversampling, and decimated here); otherwise the uncalibrated model (3.5 N m, the
-# assumed torque of the "High" label in notebook 06, zeta 0.05, DIN7, gain 1).
+# rate without the fit's own oversampling, and decimated here); otherwise the
+# uncalibrated model (3.5 N m, zeta 0.05, DIN7, gain 1).
 # The simulated record is 15 input revolutions (fast) or 60 (full): 15 is the train's
 # whole period with profile errors (hunting periods: 3 input revolutions for 16:48,
 # 15 for 24:40), so every line falls on a bin.
