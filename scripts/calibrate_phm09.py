@@ -7,9 +7,10 @@ amplitudes, g 0-peak, at input-shaft order K; amp_oK_m1/_p1 are orders K -/+ 1).
 the RMS (weight 1) and the orders 15, 16, 17 (the stage-1 mesh, 16 teeth, and its first
 input-order sidebands; weight 0.03 each, `--order-weight`); the orders 7, 8, 9 (the stage-2
 mesh, 24 teeth at 1/3 of the input speed, and its sidebands) are reported with weight 0:
-the model puts 10-1000x less at them than measured at every geometry of the scan, since its
-sensors are wheel-centre accelerations with no housing to carry stage-2 vibration to them
-(docs/calibration.md), so fitting them would only pull the other parameters. Raising the
+the model puts 10-1000x less at them than measured at every geometry of the scan: the
+stage-2 mesh (240-400 Hz) lies far below every mode of a rig without a housing, and the
+sensors are wheel-centre accelerations (docs/calibration.md), so fitting them would only pull
+the other parameters. Raising the
 stage-1 order weight moves the orders little and the RMS much (docs/calibration.md).
 Teeth as published (16:48, 24:40).
 
