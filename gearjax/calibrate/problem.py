@@ -44,6 +44,14 @@ def _simulator(cfg: CalibrationConfig, train, channels: tuple):
                      max_step_us=cfg.max_step_us, channels=channels, phase="nominal", oversample=cfg.oversample)
 
 
+def common_template(template, simulators):
+    """`template` with the largest squaring counts of itself and `simulators` (unchanged
+    when it already has them): one compiled program then serves all their systems
+    (`Simulator.with_squarings`)."""
+    sq = tuple(max(counts) for counts in zip(template.squarings, *(s.squarings for s in simulators)))
+    return template if sq == template.squarings else template.with_squarings(sq)
+
+
 def _held_torques(cfg: CalibrationConfig, labels: tuple) -> dict:
     """label -> torque [N m] of the labels whose torque is held (free torque only)."""
     if "torque" not in cfg.free:
@@ -134,17 +142,16 @@ class CalibrationProblem:
         cfg = dataclasses.replace(self.config, geometry=geometry).check()
         return _simulator(cfg, train_for(cfg.preset, cfg.damping_frame, cfg.geometry), self.channels)
 
-    def with_geometry(self, geometry: Optional[dict], template=None) -> "CalibrationProblem":
+    def with_geometry(self, geometry: Optional[dict], template=None, simulator=None) -> "CalibrationProblem":
         """A copy for other geometry overrides (applied to every stage): its own assembly and
         profile-error draws (same keys), solved on `template` (a Simulator of this problem's
-        structure, default this problem's, with enough squarings: `Simulator.with_squarings`)
-        so that the compiled basis and loss are reused. The copy's `basis.sim` keeps the
-        template's static train (it only checks and draws; the draws here are `own`'s)."""
+        structure, default this problem's, widened to enough squarings by `common_template`)
+        so that the compiled basis and loss are reused. simulator: the geometry's own
+        `simulator_for(geometry)` when already built. The copy's `basis.sim` keeps the
+        template's static train (it only checks and draws; the draws here are the own one's)."""
         cfg = dataclasses.replace(self.config, geometry=geometry).check()
-        own = self.simulator_for(geometry)
-        template = self.basis.sim if template is None else template
-        if any(a > b for a, b in zip(own.squarings, template.squarings)):
-            template = template.with_squarings(tuple(max(a, b) for a, b in zip(own.squarings, template.squarings)))
+        own = self.simulator_for(geometry) if simulator is None else simulator
+        template = common_template(self.basis.sim if template is None else template, [own])
         basis = build_basis(own, self.targets.speeds, self.spec, cfg.draws, cfg.seed, self.split_terms,
                             cfg.band_hz, cfg.orders)
         new = copy.copy(self)

@@ -126,9 +126,10 @@ class CalibrationResult:
         return jsonable({
             "gearjax_version": __version__, "preset": cfg.preset, "grade": cfg.grade, "source": cfg.source,
             "fs_hz": cfg.fs_hz, "duration_s": cfg.duration_s, "settle_s": cfg.settle_s,
-            "max_step_us": cfg.max_step_us, "oversample": cfg.oversample,
-            "geometry": check_geometry(cfg.geometry), "hold_torques": list(cfg.hold_torques), "draws": cfg.draws, "seed": cfg.seed, "band_hz": cfg.band_hz,
-            "orders": list(cfg.orders), "order_weight": cfg.order_weight, "free": list(cfg.free), "method": cfg.method,
+            "max_step_us": cfg.max_step_us, "oversample": cfg.oversample, "geometry": check_geometry(cfg.geometry),
+            "hold_torques": list(cfg.hold_torques), "draws": cfg.draws, "seed": cfg.seed, "band_hz": cfg.band_hz,
+            "orders": list(cfg.orders), "order_weight": cfg.order_weight, "free": list(cfg.free),
+            "method": cfg.method,
             "damping_frame": self.damping_frame or train_for(cfg.preset, cfg.damping_frame,
                                                              cfg.geometry).rig.damping_frame,
             "damping": damp[0] if len(damp) == 1 else damp, "damping_groups": cfg.damping_groups,

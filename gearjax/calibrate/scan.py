@@ -4,8 +4,8 @@ The geometry enters the model nonlinearly (the GMS, the mesh vectors, the masses
 profile-error quadrature), so it is scanned on a grid rather than descended: at each
 grid point the problem is rebuilt for that geometry on one compiled program
 (`CalibrationProblem.with_geometry`; the squaring counts are the largest of the grid's
-systems) and the loss is minimised over the parameters that cost no solves (gains,
-error scales, torques, noise floors) at fixed damping: the profile likelihood of the
+systems, `common_template`) and the loss is minimised over the parameters that cost no
+solves (gains, error scales, torques, noise floors) at fixed damping: the profile likelihood of the
 geometry (Pawitan, In All Likelihood, OUP 2001, Sec. 3.4). Its curvature along an axis
 says how well the data determine that dimension. Gradients with respect to the geometry
 exist (`gearjax.dynamics.traced_geometry`), but the sampled GMS and excitation tables
@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from .optimise import _inner
-from .problem import CalibrationProblem
+from .problem import CalibrationProblem, common_template
 
 __all__ = ["geometry_grid", "scan_geometry"]
 
@@ -41,14 +41,13 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None):
     and wall_s."""
     u = jnp.asarray(problem.u0 if u is None else u)
     sims = [problem.simulator_for(g) for g in grid]
-    sq = tuple(max(s.squarings[i] for s in sims + [problem.basis.sim]) for i in range(len(sims[0].squarings)))
-    template = problem.basis.sim.with_squarings(sq)
+    template = common_template(problem.basis.sim, sims)
     damping = problem.params.index("damping")
     others = tuple(i for i in range(len(problem.names)) if i not in damping)
     rows, best = [], (np.inf, None, None)
-    for g in grid:
+    for g, sim in zip(grid, sims):
         t0 = time.perf_counter()
-        p = problem.with_geometry(g, template)
+        p = problem.with_geometry(g, template, sim)
         G, P = p.gram(u)
         uf, val, *_ = _inner(p.objective, u, G, P, others)
         r = np.asarray(p.objective.residuals(uf, G, P))
