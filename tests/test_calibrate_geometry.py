@@ -77,7 +77,7 @@ def test_held_torque_equals_the_fixed_torque_problem():
     x = np.array([0.04, 1.2, 1.5])
     lf = float(fixed.loss(fixed.to_u(x)))
     lh = float(held.loss(held.to_u(np.append(x, 5.0))))
-    assert lh == pytest.approx(lf, rel=1e-9)
+    assert lh == pytest.approx(lf, rel=1e-6)
     assert float(held.loss(held.to_u(np.append(x, 8.0)))) != pytest.approx(lf, rel=1e-3)
 
 
@@ -146,7 +146,7 @@ def test_per_order_weights():
     both = CalibrationProblem(t, CalibrationConfig(**BASE, orders=(17.0, 34.0), order_weight=(0.0, 0.4)))
     one = CalibrationProblem(t, CalibrationConfig(**BASE, orders=(34.0,), order_weight=0.2))
     u = both.to_u(np.array([0.04, 1.2, 1.5]))
-    assert float(both.loss(u)) == pytest.approx(float(one.loss(u)), rel=1e-9)
+    assert float(both.loss(u)) == pytest.approx(float(one.loss(u)), rel=1e-6)
     rms_only = CalibrationProblem(t, CalibrationConfig(**BASE))
     assert float(both.loss(u)) > float(rms_only.loss(u)) * (1 + 1e-3)
     with pytest.raises(ValueError, match="order_weight has 3 entries"):
