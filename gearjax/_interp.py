@@ -5,7 +5,21 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["periodic_interp", "rfft_power_weights"]
+__all__ = ["periodic_interp", "rfft_power_weights", "wrap", "wrap_index"]
+
+
+def wrap(x, period):
+    """x modulo period (float), in [0, period] (the ends within round-off), by
+    x - period floor(x / period): XLA's float remainder is a scalar libm fmod per element
+    on CPU, this form vectorises (measured 1.7x faster on a table lookup of the modal
+    solver's sub-samples). Its derivative in x is 1, as the remainder's."""
+    return x - period * jnp.floor(x / period)
+
+
+def wrap_index(i, n: int):
+    """An integer index in [-n, 2n) (a floor of `wrap`'s result, or that plus one) into
+    [0, n), without the integer remainder."""
+    return jnp.where(i < 0, i + n, jnp.where(i >= n, i - n, i))
 
 
 def periodic_interp(values, u):
@@ -14,10 +28,11 @@ def periodic_interp(values, u):
     values: (..., n) samples at integer indices 0..n-1 (period n); u: positions in index
     units. Returns values at u, one gather pair per point (differentiable in both)."""
     n = values.shape[-1]
+    u = wrap(u, float(n))
     fl = jnp.floor(u)
-    i = fl.astype(jnp.int32) % n
+    i = wrap_index(fl.astype(jnp.int32), n)
     w = u - fl
-    return (1.0 - w) * values[..., i] + w * values[..., (i + 1) % n]
+    return (1.0 - w) * values[..., i] + w * values[..., wrap_index(i + 1, n)]
 
 
 def rfft_power_weights(n: int, fs: float, band=None, dc: float = 1.0) -> np.ndarray:

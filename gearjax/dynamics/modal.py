@@ -43,9 +43,11 @@ Step (a diffrax step = one block of K output samples, S steps h each):
      A Gamma_1(h - sigma) (a kink), Gamma_k(tau) = tau^(k+1) phi_(k+1)(B tau) [0; 1], is
      added (the variation-of-constants integrals of (s - sigma)_+^k, Hochbruck &
      Ostermann 2010, Acta Numerica 19, Eq. 2.9).
-2. The chain, per step: the first-order hold of the f_j samples, y(h) = sum_m W_m f_m
-   (W_m from phi_1, phi_2 of the mode blocks over h / M: one (2n + 2R) x (M + 1) product
-   giving the increment and its projections), then ETDRK4 (Cox & Matthews 2002,
+2. Also ahead of the chain, for every step of the block at once: the first-order hold of
+   the f_j samples, y(h) = sum_m W_m f_m (W_m from phi_1, phi_2 of the mode blocks over
+   h / M: one (2n + 2R) x (M + 1) product giving the increment and its projections), and
+   the steps' sums over the GMS jump cells' responses (`_macro_step`).
+3. The chain, per step: ETDRK4 (Cox & Matthews 2002,
    J. Comput. Phys. 176, Eqs. 26-29) of the rank-R coupling carried out in the projected
    space: P = [b^T; b^T E(h/2); b^T E(h)] (one (3R x 2n) product) gives the compressions
    at all four stages, G1 = b^T Q b and H = b^T E(h/2) Q b (R x R) the stages' feedback,
@@ -69,7 +71,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from .._interp import periodic_interp
+from .._interp import periodic_interp, wrap, wrap_index
 from .antialias import decimate_centred
 from .assembly import System, with_damping
 from .etdrk4 import _block_fn
@@ -377,7 +379,7 @@ class _Jumps:
 
     def at(self, ci: int, count):
         c = self.ci[ci]
-        p = jnp.mod(count, float(self.P)).astype(jnp.int32) if self.P > 1 else 0
+        p = wrap_index(wrap(count, float(self.P)).astype(jnp.int32), self.P) if self.P > 1 else 0
         i0 = p * self.n1 + c
         i1 = (i0 + 1) % self.n
         if self.tab.ndim == 2:                                                 # per draw
@@ -398,11 +400,15 @@ def _gms_value(gms, cells, tau, periods: int = 1):
         P = gms.n_periods
         u = jnp.mod(tau, float(P)) * (n / P)
         fl = jnp.floor(u)
-        i = fl.astype(jnp.int32) % n
+        i = wrap_index(fl.astype(jnp.int32), n)
         wgt = u - fl
-        k = (1.0 - wgt) * jnp.take_along_axis(tab.T, i, 0) + wgt * jnp.take_along_axis(tab.T, (i + 1) % n, 0)
+        k = ((1.0 - wgt) * jnp.take_along_axis(tab.T, i, 0)
+             + wgt * jnp.take_along_axis(tab.T, wrap_index(i + 1, n), 0))
         return k, _Jumps(gms, (), P, B)
     n = gms.shape[-1]
+    # the remainder of tau first, as the Simulator's MeshData.stiffness: with the product first
+    # (one wrap of tau n / P) the spur gradient test's d RMS / d zeta moved by 6e-4 while its
+    # values and finite differences did not (tests/test_modal.py)
     k = periodic_interp(gms, jnp.mod(tau, float(periods)) * (n / periods))
     return k, _Jumps(gms, cells, periods, B)
 
@@ -410,7 +416,7 @@ def _gms_value(gms, cells, tau, periods: int = 1):
 def _jump_model(k, tau, jumps: _Jumps):
     """k with each jump cell's ramp replaced by a jump of its increment at the cell's
     centre (same zeroth and first moments): the stage values of the chain's dk."""
-    u = jnp.mod(tau, 1.0) * jumps.n1
+    u = wrap(tau, 1.0) * jumps.n1
     cnt = jnp.floor(tau)
     for ci in range(jumps.n_c):
         x = u - jumps.cl[ci][None]
@@ -469,8 +475,8 @@ def _exc_jumps(exc, n, kind: str):
     else:
         m = n - jnp.floor(eps_p)[None]
         col = -1
-    ip = jnp.mod(m, exc.z_p).astype(jnp.int32)
-    ig = jnp.mod(m, exc.z_g).astype(jnp.int32)
+    ip = wrap_index(wrap(m, exc.z_p).astype(jnp.int32), exc.z_p)
+    ig = wrap_index(wrap(m, exc.z_g).astype(jnp.int32), exc.z_g)
     Pc = exc.P[:, :, col]                                    # (B, z_p)
     Gc = exc.G[:, :, col]
     val = jnp.take_along_axis(Pc.T, ip, 0) + jnp.take_along_axis(Gc.T, ig, 0)
@@ -565,6 +571,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
         du, dm, dc = st_dk[0:-1:2], st_dk[1::2], st_dk[2::2]
         Zk = (None, None)
         cl, n_ph = jumps.cl, jumps.n1
+        gsum = [0.0] * (5 if st.phase == "state" else 2)      # the cells' jump responses, summed (below)
         for ci in range(jumps.n_c):
             # f: the table's ramp exactly, two kinks of slope +-J n nu' at the cell's ends
             for pos, sign in ((cl[ci] / n_ph, 1.0), ((cl[ci] + 1.0) / n_ph, -1.0)):
@@ -577,20 +584,29 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
             oh = _onehot_steps(i, valid, KS)
             dm = dm - jnp.einsum("keb,eb->kb", oh, Jv * (sigma <= 0.5 * h))  # stages after it: continued
             dc = dc - jnp.einsum("keb,eb->kb", oh, Jv)
-            gq, gp = _gamma(wcol, ccol, (h - sigma)[None], 0)
-            G = jnp.einsum("keb,ceb->kcb", oh, jnp.concatenate([gq, gp]) * Jv[None])
-            sg = jnp.einsum("keb,eb->kb", oh, sigma * valid) / h
-            # the jump's time moves with the phase's residual: to first order an impulse
-            # J d dtau / nu' (the jump comes earlier), with the impulse response G(h - sigma)
-            Gi = _force_col(_block_fn(wcol, ccol, (h - sigma)[None], 0))
-            Gi = jnp.einsum("keb,ceb->kcb", oh, jnp.concatenate(Gi) * (Jv / rate[None])[None])
-            gev.append((G, sg, Gi, j))
+            # the jump's response Gamma_0(h - sigma) J (d - d_ref)(sigma) and, in the state phase,
+            # its time moving with the phase's residual: to first order an impulse J d dtau / nu'
+            # (the jump comes earlier) with the impulse response G(h - sigma), dtau at the jump
+            # dtau_mid + (s - 1/2) h dtau'. With s = sigma / h and (d - d_ref)(sigma) = d_u +
+            # s (d_c - d_u) (linear), a step's sum over the cells is c0 V0 + c1 V1 (V0, V1 the
+            # compressions' force vectors, in the chain) with c0 = A0 + I0 (dtau - dtau' h / 2)
+            # + I1 dtau' h, c1 = A1 + I1 dtau + I2 dtau' h: the cells' sums A0 = sum Gamma J,
+            # A1 = sum Gamma J s, I0 = sum G J / nu', I1 = sum G J s / nu', I2 = sum G J (s - 1/2) s / nu'
+            s_ = sigma / h
+            gam = jnp.concatenate(_gamma(wcol, ccol, (h - sigma)[None], 0)) * Jv[None]
+            parts = [gam, gam * s_[None]]
+            if st.phase == "state":
+                gi = jnp.concatenate(_force_col(_block_fn(wcol, ccol, (h - sigma)[None], 0))) * (Jv / rate[None])[None]
+                parts += [gi, gi * s_[None], gi * ((s_ - 0.5) * s_)[None]]
+            gsum = [a + jnp.einsum("keb,ceb->kcb", oh, v) for a, v in zip(gsum, parts)]
+        if jumps.n_c:
+            gev.append((tuple(gsum), j))
         fe, Ze = None, (None, None)
         if md.exc is not None:
             fe = _exc_force(md.exc, tau_e0[None] + rate_e[None] * rel[:, None])
             if md.exc_events:                                                # profile-force jumps
                 eps_p = md.exc.eps_alpha * md.exc.lam_max
-                for kind, beta_e in (("in", jnp.zeros(B)), ("out", jnp.mod(eps_p, 1.0))):
+                for kind, beta_e in (("in", jnp.zeros(B)), ("out", wrap(eps_p, 1.0))):
                     _, valid, i, sigma, n = _crossings(tau_e0, rate_e, beta_e, T, h, st.n_events[j])
                     Ze = events(Ze, j, _exc_jumps(md.exc, n, kind) * valid, i, sigma, valid, 0, rate_e)
         state = st.phase == "state"
@@ -616,10 +632,10 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
     xs = dict(DKu=cast(-kap * jnp.stack([dk_u[j] for j in rows_mesh], 1)),     # (KS, R, B)
               DKm=cast(-kap * jnp.stack([dk_m[j] for j in rows_mesh], 1)),
               DKc=cast(-kap * jnp.stack([dk_c[j] for j in rows_mesh], 1)),
-              Fw=tuple(cast(jnp.stack([f[m_:m_ + KS * M:M] for m_ in range(M + 1)], 1)) for _, _, f, _, _ in chans),
-              Zc=tuple(None if Z[0] is None else cast(Z[0]) for *_, Z in chans),
+              fs=tuple(cast(f[0:KS * M:M]) for _, _, f, _, _ in chans),          # (KS, B) f at the steps' starts
+              fe=tuple(cast(f[M:KS * M + 1:M]) for _, _, f, _, _ in chans),      # and ends
               Dt=tuple(None if Z[1] is None else cast(Z[1]) for *_, Z in chans),
-              gev=tuple((cast(G), cast(sg), cast(Gi)) for G, sg, Gi, _ in gev))
+              gev=tuple(tuple(cast(a) for a in g_) for g_, _ in gev))
     if Lks:
         xs["Lk"] = cast(jnp.stack(Lks, 1))                                   # (KS, J, B)
     gmesh = tuple(g_[-1] for g_ in gev)
@@ -628,9 +644,15 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
         fj = sum(f for jj, _, f, _, _ in chans if jj == j)
         fstart.append(fj[0:KS * M:S * M])
     f0s = cast(jnp.stack(fstart, 1))                                          # (K, J, B)
-    Wc = []
-    for j, *_ in chans:
-        Wc.append(cast(jnp.concatenate([plan.Wx[j], plan.Wd[j], plan.Wda[j]], 0)))   # (2n_a + 2R, M+1)
+    # the first-order hold's response over every step of the block at once, ahead of the
+    # chain: [X; b^T X; b^T X(h/2)] (KS, 2n_a + 2R, B) per channel, plus its events' corrections
+    Zs = []
+    for (j, _, f, _, Z), fs_, fe_ in zip(chans, xs["fs"], xs["fe"]):
+        Wm = cast(jnp.concatenate([plan.Wx[j], plan.Wd[j], plan.Wda[j]], 0))     # (2n_a + 2R, M+1)
+        Fw = jnp.concatenate([cast(f[:KS * M]).reshape(KS, M, B), fe_[:, None]], 1)   # (KS, M+1, B)
+        Zj = jnp.einsum("cm,kmb->kcb", Wm, Fw)
+        Zs.append(Zj if Z[0] is None else Zj + cast(Z[0]))
+    xs["Z"] = tuple(Zs)
     follow = tuple((ci, j, cast(1.0 / rate)) for ci, (j, fl, _, rate, _) in enumerate(chans) if fl)
     cvg = [cast(v) for v in cvgs]
     E = plan.E
@@ -647,10 +669,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
         xd = 0.0
         xad = 0.0
         Xc = []
-        for ci, Wm in enumerate(Wc):
-            Z = Wm @ x["Fw"][ci]                                             # (2n_a + 2R, B)
-            if x["Zc"][ci] is not None:
-                Z = Z + x["Zc"][ci]
+        for Z in x["Z"]:                                                      # (2n_a + 2R, B)
             Xc.append(Z[:n2])
             X = X + Z[:n2]
             xd = xd + Z[n2:n2 + R]
@@ -670,19 +689,21 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
         # the residual's rate: c g . p (from the two phase rows) minus the block line's
         drates = ([(pr[3 * R + j] - pr[3 * R + J + j]) * (2.0 / h) - cvg[j] for j in range(J)]
                   if dtaus is not None else None)
-        for (Gd, sg, Gi), jm in zip(x["gev"], gmesh):
+        for sums, jm in zip(x["gev"], gmesh):            # the jumps of mesh jm's cells in this step
             rr = slice(2 * jm, 2 * jm + 2)
-            dsig = du_[rr] + (dc_[rr] - du_[rr]) * sg[None]                  # d - d_ref at the jump
-            vec = bT[rr].T @ (-kap_d[rr] * dsig)                               # (n_a, B)
+            V0 = bT[rr].T @ (-kap_d[rr] * du_[rr])                           # (n_a, B)
+            V1 = bT[rr].T @ (-kap_d[rr] * (dc_[rr] - du_[rr]))
+            c0, c1 = sums[0], sums[1]
             if dtaus is not None:
-                dtj = dtaus[jm] + (sg - 0.5) * h * drates[jm]                 # the residual at the jump
-                Y1 = Y1 + (Gd + Gi * dtj) * jnp.concatenate([vec, vec])
-            else:
-                Y1 = Y1 + Gd * jnp.concatenate([vec, vec])
+                I0, I1, I2 = sums[2:]
+                dth = drates[jm] * h
+                c0 = c0 + I0 * (dtaus[jm] - 0.5 * dth) + I1 * dth
+                c1 = c1 + I1 * dtaus[jm] + I2 * dth
+            Y1 = Y1 + c0 * jnp.concatenate([V0, V0]) + c1 * jnp.concatenate([V1, V1])
         for ci, j, inv_rate in follow:                 # the phase's residual to first order
             dtau = dtaus[j]
             Xq, Xp = Xc[ci][:n_a], Xc[ci][n_a:]
-            fs_, fe_ = x["Fw"][ci][0], x["Fw"][ci][M]
+            fs_, fe_ = x["fs"][ci], x["fe"][ci]
             b0 = b0s[j]
             Xd = jnp.concatenate([Xp + b0 * (E[1][:, None] * fs_),
                                   -w2 * Xq - cm * Xp + b0 * (E[3][:, None] * fs_ - fe_)])
@@ -699,25 +720,27 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
                   for j, md in enumerate(dr.meshes))
 
     def sample(Yc, x):
-        out = None
-        for s_ in range(S):
-            Yc1, (cy, su, dtaus, ph, dd) = one_step(Yc, jax.tree_util.tree_map(lambda a: a[s_], x["steps"]))
-            if s_ == 0:
-                f0 = x["f0"]
-                for (j, inv_rate), sl in zip(slope_rates, x["sl"]):      # f at the state phase
-                    if not exact[j]:
-                        f0 = f0.at[j].add(sl * dtaus[j] * inv_rate)
-                for j, md in enumerate(dr.meshes):
-                    if exact[j]:
-                        tn = md.nu * x["t"]
-                        tau = tn + ph[j].astype(jnp.float64) + plan.cph[j] * md.u_s0
-                        f_j, dk_j = _force_at(md, tau[None], (tn if md.exc_nominal else tau)[None],
-                                              dr.d_ref[2 * j])
-                        f0 = f0.at[j].set(f_j[0].astype(dt))
-                        su = su.at[2 * j:2 * j + 2].set(
-                            (-plan.kappa[2 * j:2 * j + 2, None] * dk_j * dd[2 * j:2 * j + 2]).astype(dt))
-                out = cy + plan.Cs @ su + plan.Ce @ f0
-            Yc = Yc1
+        # the sample's first step gives its outputs; the other S - 1 steps are a loop of their
+        # own (unrolled up to 2: a program S times one step long took minutes to compile for
+        # the spur presets' 4-10 steps per sample, and its reverse mode more)
+        Yc, (cy, su, dtaus, ph, dd) = one_step(Yc, jax.tree_util.tree_map(lambda a: a[0], x["steps"]))
+        f0 = x["f0"]
+        for (j, inv_rate), sl in zip(slope_rates, x["sl"]):              # f at the state phase
+            if not exact[j]:
+                f0 = f0.at[j].add(sl * dtaus[j] * inv_rate)
+        for j, md in enumerate(dr.meshes):
+            if exact[j]:
+                tn = md.nu * x["t"]
+                tau = tn + ph[j].astype(jnp.float64) + plan.cph[j] * md.u_s0
+                f_j, dk_j = _force_at(md, tau[None], (tn if md.exc_nominal else tau)[None], dr.d_ref[2 * j])
+                f0 = f0.at[j].set(f_j[0].astype(dt))
+                su = su.at[2 * j:2 * j + 2].set(
+                    (-plan.kappa[2 * j:2 * j + 2, None] * dk_j * dd[2 * j:2 * j + 2]).astype(dt))
+        out = cy + plan.Cs @ su + plan.Ce @ f0
+        if S > 1:
+            rest = jax.tree_util.tree_map(lambda a: a[1:], x["steps"])
+            Yc, _ = jax.lax.scan(lambda Y_, xx: (one_step(Y_, xx)[0], None), Yc, rest,
+                                 unroll=S - 1 if S <= 3 else 1)
         return Yc, out
 
     steps = jax.tree_util.tree_map(lambda a: a.reshape((K, S) + a.shape[1:]), xs)
@@ -791,9 +814,9 @@ def _table_lookup(tab, tau):
     n = tab.shape[-1]
     u = jnp.mod(tau, 1.0) * n
     fl = jnp.floor(u)
-    i0 = fl.astype(jnp.int32) % n
+    i0 = wrap_index(fl.astype(jnp.int32), n)
     wg = u - fl
-    return (1 - wg) * jnp.take_along_axis(tab.T, i0, 0) + wg * jnp.take_along_axis(tab.T, (i0 + 1) % n, 0)
+    return (1 - wg) * jnp.take_along_axis(tab.T, i0, 0) + wg * jnp.take_along_axis(tab.T, wrap_index(i0 + 1, n), 0)
 
 
 # ------------------------------------------------------------------ diffrax pieces

@@ -39,7 +39,7 @@ class PeriodicForce(eqx.Module):
         return eqx.tree_at(lambda e: e.values, self, self.values * (s[..., None] if s.ndim else s))
 
     def force(self, tau):
-        return periodic_interp(self.values, jnp.mod(tau * self.n_per_mesh, self.values.shape[-1]))
+        return periodic_interp(self.values, tau * self.n_per_mesh)
 
 
 class OdeModel(eqx.Module):

@@ -890,8 +890,7 @@ class FaultForce(eqx.Module):
     def force(self, tau):
         from .._interp import periodic_interp
 
-        n = self.values.shape[-1]
-        f = periodic_interp(self.values, jnp.mod(tau * self.n_per_mesh, n))
+        f = periodic_interp(self.values, tau * self.n_per_mesh)
         return f if self.other is None else f + self.other.force(tau)
 
 
