@@ -721,8 +721,9 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
 
     def sample(Yc, x):
         # the sample's first step gives its outputs; the other S - 1 steps are a loop of their
-        # own (unrolled up to 2: a program S times one step long took minutes to compile for
-        # the spur presets' 4-10 steps per sample, and its reverse mode more)
+        # own, unrolled when there are at most 2 (S copies of the step made the program long:
+        # bgu spur at 20 kHz, 10 steps per sample, compiled in 24 s and ran 4 x 0.2 s in 1.9 s,
+        # now 21 s and 1.2 s; docs/performance.md)
         Yc, (cy, su, dtaus, ph, dd) = one_step(Yc, jax.tree_util.tree_map(lambda a: a[0], x["steps"]))
         f0 = x["f0"]
         for (j, inv_rate), sl in zip(slope_rates, x["sl"]):              # f at the state phase
