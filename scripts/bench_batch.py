@@ -48,6 +48,7 @@ _W = _workers_from_argv(sys.argv[1:])
 if _W > 1:
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_W}").strip()
 
+import equinox as eqx  # noqa: E402
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -192,10 +193,15 @@ def main(argv=None):
         points = solver.table_points(exc)
         ev = tuple(_has_jumps(e) for e in exc) if exc is not None else None
         # the hunting-period tables are built inside the timed call (part of the cost)
-        f = parallel(lambda sp_, ld_, e_: solver(sp_, ld_, solver._resolve_excitations(e_, points),
-                                                 exc_events=ev), a.workers)
+        call = lambda s_, sp_, ld_, e_: s_(sp_, ld_, s_._resolve_excitations(e_, points), exc_events=ev)
         if a.workers == 1:
-            f = jax.jit(f)
+            # the solver is an argument, as in `ModalSolver.run_batch`: closed over, its arrays
+            # become constants of the program, and the spur preset at 20 kHz ran 5x slower so
+            # (16 draws x 0.2 s: 16.1 s against run_batch's 3.0 s)
+            g = eqx.filter_jit(call)
+            f = lambda sp_, ld_, e_: g(solver, sp_, ld_, e_)
+        else:
+            f = parallel(lambda sp_, ld_, e_: call(solver, sp_, ld_, e_), a.workers)
         first, steady = timed(lambda: f(jnp.asarray(sp), jnp.asarray(ld), exc), a.repeats)
         row("modal", a.batch, first, steady, dtype=dtype, workers=a.workers, steps_per_sample=solver.st.S,
             n_sub=solver.st.M, block=solver.st.K)
