@@ -647,7 +647,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
     # the first-order hold's response over every step of the block at once, ahead of the
     # chain: [X; b^T X; b^T X(h/2)] (KS, 2n_a + 2R, B) per channel, plus its events' corrections
     Zs = []
-    for (j, _, f, _, Z), fs_, fe_ in zip(chans, xs["fs"], xs["fe"]):
+    for (j, _, f, _, Z), fe_ in zip(chans, xs["fe"]):
         Wm = cast(jnp.concatenate([plan.Wx[j], plan.Wd[j], plan.Wda[j]], 0))     # (2n_a + 2R, M+1)
         Fw = jnp.concatenate([cast(f[:KS * M]).reshape(KS, M, B), fe_[:, None]], 1)   # (KS, M+1, B)
         Zj = jnp.einsum("cm,kmb->kcb", Wm, Fw)
