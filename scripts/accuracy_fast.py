@@ -84,7 +84,7 @@ def compare(y, yr, fs, freqs, n_harm=10):
             "err_rms_%": 100 * float(np.max(err))}
 
 
-def run_case(name, preset, grade, duration, draws, fs, dtype_rows, seed=11, ref_step_us=REF_STEP_US):
+def run_case(name, preset, grade, duration, draws, fs, dtype_rows, seed=11, ref_step_us=REF_STEP_US, options=None):
     train = get_train(preset)
     out = []
     keys = draw_keys(seed, np.arange(draws))
@@ -101,7 +101,8 @@ def run_case(name, preset, grade, duration, draws, fs, dtype_rows, seed=11, ref_
             yr = np.asarray(ref.run_batch(jnp.asarray(sp), jnp.asarray(ld), exc))
         t_ref = time.perf_counter() - t0
         for dtype in (("float64",) + tuple(dtype_rows)) if phase == "state" else ("float64",):
-            solver = ModalSolver(Simulator(train, fs_hz=fs, duration_s=duration, phase=phase), dtype=dtype)
+            solver = ModalSolver(Simulator(train, fs_hz=fs, duration_s=duration, phase=phase), dtype=dtype,
+                                 **(options or {}))
             y = np.asarray(solver.run_batch(sp, ld, exc), dtype=float)
             row = {"case": name, "preset": preset, "grade": grade or "ideal",
                    "fast_phase": solver.st.phase, "ref_phase": phase, "dtype": dtype,
@@ -120,16 +121,18 @@ def main(argv=None):
     ap.add_argument("--ref-step-us", type=float, default=REF_STEP_US,
                     help="the reference's ETDRK4 step (2.5: the issue's; 0.625: converged to 0.1 %% in harmonics)")
     ap.add_argument("--float32", action="store_true", help="also the float32 path (state phase)")
+    ap.add_argument("--modal", default="", help="ModalSolver options, e.g. steps_per_sample=1,n_sub=16")
     ap.add_argument("--json", action="store_true", help="print only the JSON document")
     a = ap.parse_args(argv)
+    options = {k: int(v) for k, v in (kv.split("=", 1) for kv in a.modal.split(",") if kv)}
     rows = []
     for name in a.cases.split(","):
         preset, grade = CASES[name]
         rows += run_case(name, preset, grade, a.duration, a.draws, a.fs, ("float32",) if a.float32 else (),
-                         ref_step_us=a.ref_step_us)
+                         ref_step_us=a.ref_step_us, options=options)
         if not a.json:
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    doc = {"benchmark": "accuracy_fast", "reference": f"Simulator ETDRK4 at {a.ref_step_us} us",
+    doc = {"benchmark": "accuracy_fast", "reference": f"Simulator ETDRK4 at {a.ref_step_us} us", "options": options,
            "speed_rps": SPEED, "load_nm": LOAD, "duration_s": a.duration, "draws": a.draws, "fs_hz": a.fs,
            "criteria": {"rms_err_%": 0.5, "harm_err_%": 1.0}, "rows": rows}
     print(json.dumps(doc, indent=2))

@@ -16,8 +16,15 @@ Profile-error draws (DIN grade --grade) are made once, outside the timings (thei
 reported as draw_s).
 
     python scripts/bench_batch.py [--preset khk --grade 7 --batch 256 --duration 1 --fs 50000]
-                                  [--workers 1] [--prev-batch 64] [--skip previous,rk4] [--json]
-(--workers 2, pmap over two host devices, hung with both cores idle on this machine.)
+                                  [--processes 2] [--prev-batch 64] [--skip previous,rk4] [--json]
+
+--processes N (N > 1) adds rows for the modal solver and the spur RK4 baseline run in N
+processes at once, each pinned to one core with XLA's intra-op threads off, each on its
+own B / N draws (the same draws as the single-process rows): the wall time of a call is from
+releasing all N together to the last one done, compile excluded (each process compiles and
+runs once first). This is how the dataset runner uses cores (`--workers N`: one process each).
+(pmap over two host devices hung with both cores idle on this machine, with or without
+equinox's runtime checks, EQX_ON_ERROR=nan.)
 """
 from __future__ import annotations
 
@@ -25,28 +32,21 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-
-def _workers_from_argv(argv) -> int:
-    for i, a in enumerate(argv):
-        if a == "--workers" and i + 1 < len(argv):
-            return int(argv[i + 1])
-        if a.startswith("--workers="):
-            return int(a.split("=", 1)[1])
-    return 1
-
-
-# --workers N runs N host devices (XLA's CPU client, one thread each) over equal slices of
-# every solver's batch with jax.pmap; the flag must be set before JAX starts. (Python
-# threads running XLA computations concurrently were seen to stall on 2 cores.)
-_W = _workers_from_argv(sys.argv[1:])
-if _W > 1:
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_W}").strip()
+# a child of --processes: one core, XLA's intra-op threads off (set before JAX starts)
+_CHILD = os.environ.get("GEARJAX_BENCH_CHILD")
+if _CHILD:
+    _core = int(_CHILD.split(":")[1])
+    if hasattr(os, "sched_setaffinity"):
+        cores = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cores[_core % len(cores)]})
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
 import equinox as eqx  # noqa: E402
 import jax  # noqa: E402
@@ -75,19 +75,6 @@ def timed(fn, repeats):
         block(fn())
         runs.append(time.perf_counter() - t0)
     return first, float(np.median(runs))
-
-
-def parallel(fn, workers):
-    """fn(*arrays) over a batch -> the same on `workers` host devices (pmap over equal
-    slices of the leading batch axis; outputs stay sharded: only waited for)."""
-    if workers == 1:
-        return fn
-    pf = jax.pmap(fn)
-
-    def run(*arrays):
-        return pf(*jax.tree_util.tree_map(lambda a: jnp.reshape(a, (workers, -1) + a.shape[1:]), arrays))
-
-    return run
 
 
 # ---------------------------------------------------------------- plain RK4 baseline
@@ -152,91 +139,195 @@ def rk4_runner(sim: Simulator, table, h_max: float):
     return run, steps, h, n_total
 
 
+def make_modal(a, sim, exc, dtype, modal_opts):
+    """A zero-argument call of the modal solver on draws exc, and its row fields."""
+    solver = ModalSolver(sim, dtype=dtype, **modal_opts)
+    B = jax.tree_util.tree_leaves(exc)[0].shape[0] if exc is not None else a.batch
+    sp, ld = jnp.full(B, SPEED), jnp.full(B, LOAD)
+    solver.check_inputs(sp, ld, exc)
+    points = solver.table_points(exc)
+    ev = tuple(_has_jumps(e) for e in exc) if exc is not None else None
+    # the hunting-period tables are built inside the timed call (part of the cost); the solver
+    # is an argument, as in `ModalSolver.run_batch`: closed over, its arrays become constants
+    # of the program, and the spur preset at 20 kHz ran 5x slower so (16 draws x 0.2 s: 16.1 s
+    # against run_batch's 3.0 s)
+    g = eqx.filter_jit(lambda s_, sp_, ld_, e_: s_(sp_, ld_, s_._resolve_excitations(e_, points), exc_events=ev))
+    return (lambda: g(solver, sp, ld, exc)), dict(dtype=dtype, steps_per_sample=solver.st.S, n_sub=solver.st.M,
+                                                   block=solver.st.K)
+
+
+RK4_CASES = {"rk4": None, "rk4_spur_6.25us": ("bgu_spur_17_38", 0, 6.25e-6)}
+
+
+def make_rk4(a, sim, exc, name):
+    """A zero-argument call of the plain RK4 baseline `name` on the first draws of exc."""
+    preset, grade, h_max = (a.preset, a.grade, None) if RK4_CASES[name] is None else RK4_CASES[name]
+    rsim = sim if preset == a.preset else Simulator(get_train(preset), fs_hz=a.fs, duration_s=a.duration)
+    w_max = float(np.max(np.asarray(rsim.system.modal_omega)))
+    h_lim = 2.5 / w_max if h_max is None else h_max
+    B = jax.tree_util.tree_leaves(exc)[0].shape[0] if exc is not None else a.batch
+    if grade:
+        e_r = tuple(jax.vmap(lambda e: PeriodicForce.from_excitation(e, 256))(x) for x in exc)
+    else:
+        e_r = (None,) * len(rsim.system.meshes)
+    run, steps, h, _ = rk4_runner(rsim, e_r, h_lim)
+    sp, ld = jnp.full(B, SPEED), jnp.full(B, LOAD)
+    return (lambda: run(sp, ld, e_r)), dict(dtype="float64", steps_per_sample=steps, step_us=round(h * 1e6, 3),
+                                            rk4_preset=preset)
+
+
+def _draws(sim, a, lo, hi):
+    spec = ProfileErrorSpec(grade=a.grade) if a.grade else ProfileErrorSpec.ideal()
+    return sim.draw_excitations(draw_keys(0, np.arange(lo, hi)), spec)
+
+
+def _make(a, sim, exc, kind, modal_opts):
+    if kind.startswith("modal_"):
+        return make_modal(a, sim, exc, kind[len("modal_"):], modal_opts)
+    return make_rk4(a, sim, exc, kind)
+
+
+def child_main(a, modal_opts):
+    """A --processes child: build its call on draws [i B/N, (i+1) B/N), run it once (compile),
+    print 'ready <first s>', then one timed call per 'go' line on stdin ('done <s>')."""
+    kind, i, n = _CHILD.split(":")[0], int(_CHILD.split(":")[1]), int(_CHILD.split(":")[2])
+    b = a.batch // n
+    sim = Simulator(get_train(a.preset), fs_hz=a.fs, duration_s=a.duration)
+    exc = _draws(sim, a, i * b, (i + 1) * b)
+    block(exc)
+    fn, _ = _make(a, sim, exc, kind, modal_opts)
+    t0 = time.perf_counter()
+    block(fn())
+    print(f"ready {time.perf_counter() - t0:.6f}", flush=True)
+    for line in sys.stdin:
+        if line.strip() != "go":
+            break
+        t0 = time.perf_counter()
+        block(fn())
+        print(f"done {time.perf_counter() - t0:.6f}", flush=True)
+
+
+def in_processes(kind, n, repeats, argv):
+    """(first-call seconds, median wall seconds of n concurrent calls) of `kind` in n child
+    processes (module doc)."""
+    procs = [subprocess.Popen([sys.executable, __file__, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True, env={**os.environ, "GEARJAX_BENCH_CHILD": f"{kind}:{i}:{n}"})
+             for i in range(n)]
+    try:
+        def wait(tag):
+            vals = []
+            for p in procs:
+                line = p.stdout.readline().split()
+                if not line or line[0] != tag:
+                    raise RuntimeError(f"bench_batch child ({kind}) failed (exit {p.poll()})")
+                vals.append(float(line[1]))
+            return vals
+        first = max(wait("ready"))
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for p in procs:
+                p.stdin.write("go\n")
+                p.stdin.flush()
+            wait("done")
+            walls.append(time.perf_counter() - t0)
+    finally:
+        for p in procs:
+            try:
+                p.stdin.close()
+            except OSError:
+                pass
+            p.wait()
+    steady = float(np.median(walls))
+    return first + steady, steady
+
+
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
     ap = argparse.ArgumentParser()
     ap.add_argument("--preset", default="khk")
     ap.add_argument("--grade", type=int, default=7)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--fs", type=float, default=50_000.0)
-    ap.add_argument("--workers", type=int, default=1, help="threads over equal slices of the batch")
+    ap.add_argument("--processes", type=int, default=1,
+                    help="also run the modal solver and the spur RK4 in this many one-core processes")
     ap.add_argument("--prev-batch", type=int, default=64, help="batch of the previous solver")
     ap.add_argument("--rk4-batch", type=int, default=256)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--skip", default="", help="comma list of: previous, rk4, float32")
+    ap.add_argument("--skip", default="", help="comma list of: previous, rk4, float32, single (the one-process rows)")
     ap.add_argument("--modal", default="", help="ModalSolver options, e.g. block=32,steps_per_sample=2")
     ap.add_argument("--json", action="store_true", help="print only the JSON document")
     a = ap.parse_args(argv)
     modal_opts = {k: (int(v) if v.lstrip("-").isdigit() else v) for k, v in
                   (kv.split("=", 1) for kv in a.modal.split(",") if kv)}
+    if _CHILD:
+        return child_main(a, modal_opts)
+    if a.processes < 1 or a.batch % a.processes:
+        raise SystemExit(f"--processes {a.processes}: must be >= 1 and divide --batch {a.batch}")
     skip = set(filter(None, a.skip.split(",")))
     train = get_train(a.preset)
     sim = Simulator(train, fs_hz=a.fs, duration_s=a.duration)
-    spec = ProfileErrorSpec(grade=a.grade) if a.grade else ProfileErrorSpec.ideal()
     rows = []
     t0 = time.perf_counter()
-    exc = sim.draw_excitations(draw_keys(0, np.arange(a.batch)), spec)
+    exc = _draws(sim, a, 0, a.batch)
     block(exc)
     draw_s = time.perf_counter() - t0
-    sp, ld = np.full(a.batch, SPEED), np.full(a.batch, LOAD)
     common = {"preset": a.preset, "grade": a.grade, "fs_hz": a.fs, "kept_s": a.duration,
               "settle_s": sim.settle_s}
 
     def row(name, batch, first, steady, **kw):
-        rows.append({"solver": name, "batch": batch, "workers": kw.pop("workers", 1), **common,
+        rows.append({"solver": name, "batch": batch, "processes": kw.pop("processes", 1), **common,
                      "compile_s": round(first - steady, 2), "steady_s": round(steady, 3),
                      "kept_draw_s_per_s": round(batch * a.duration / steady, 2), **kw})
 
-    for dtype in ("float64",) + (() if "float32" in skip else ("float32",)):
-        solver = ModalSolver(sim, dtype=dtype, **modal_opts)
-        solver.check_inputs(sp, ld, exc)
-        points = solver.table_points(exc)
-        ev = tuple(_has_jumps(e) for e in exc) if exc is not None else None
-        # the hunting-period tables are built inside the timed call (part of the cost)
-        call = lambda s_, sp_, ld_, e_: s_(sp_, ld_, s_._resolve_excitations(e_, points), exc_events=ev)
-        if a.workers == 1:
-            # the solver is an argument, as in `ModalSolver.run_batch`: closed over, its arrays
-            # become constants of the program, and the spur preset at 20 kHz ran 5x slower so
-            # (16 draws x 0.2 s: 16.1 s against run_batch's 3.0 s)
-            g = eqx.filter_jit(call)
-            f = lambda sp_, ld_, e_: g(solver, sp_, ld_, e_)
-        else:
-            f = parallel(lambda sp_, ld_, e_: call(solver, sp_, ld_, e_), a.workers)
-        first, steady = timed(lambda: f(jnp.asarray(sp), jnp.asarray(ld), exc), a.repeats)
-        row("modal", a.batch, first, steady, dtype=dtype, workers=a.workers, steps_per_sample=solver.st.S,
-            n_sub=solver.st.M, block=solver.st.K)
-    if "previous" not in skip:
-        nb = min(a.prev_batch, a.batch)
-        e_prev = jax.tree_util.tree_map(lambda v: v[:nb], exc)
-        f = parallel(jax.vmap(lambda s_, l_, e_: sim(s_, l_, e_)), a.workers)
-        f = jax.jit(f) if a.workers == 1 else f
-        first, steady = timed(lambda: f(jnp.asarray(sp[:nb]), jnp.asarray(ld[:nb]), e_prev), 1)
-        row("previous", nb, first, steady, dtype="float64", workers=a.workers, steps_per_sample=sim.steps)
-    if "rk4" not in skip:
-        for name, preset, grade, h_max in (("rk4", a.preset, a.grade, None),
-                                          ("rk4_spur_6.25us", "bgu_spur_17_38", 0, 6.25e-6)):
-            rsim = sim if preset == a.preset else Simulator(get_train(preset), fs_hz=a.fs, duration_s=a.duration)
-            w_max = float(np.max(np.asarray(rsim.system.modal_omega)))
-            h_lim = 2.5 / w_max if h_max is None else h_max
+    dtypes = ("float64",) + (() if "float32" in skip else ("float32",))
+    rk4s = () if "rk4" in skip else tuple(RK4_CASES)
+    if "single" not in skip:
+        for dtype in dtypes:
+            fn, kw = make_modal(a, sim, exc, dtype, modal_opts)
+            first, steady = timed(fn, a.repeats)
+            row("modal", a.batch, first, steady, **kw)
+        if "previous" not in skip:
+            nb = min(a.prev_batch, a.batch)
+            e_prev = jax.tree_util.tree_map(lambda v: v[:nb], exc)
+            f = jax.jit(jax.vmap(lambda s_, l_, e_: sim(s_, l_, e_)))
+            sp, ld = jnp.full(nb, SPEED), jnp.full(nb, LOAD)
+            first, steady = timed(lambda: f(sp, ld, e_prev), 1)
+            row("previous", nb, first, steady, dtype="float64", steps_per_sample=sim.steps)
+        for name in rk4s:
             nb = min(a.rk4_batch, a.batch)
-            if grade:
-                e_r = tuple(jax.vmap(lambda e: PeriodicForce.from_excitation(e, 256))(
-                    jax.tree_util.tree_map(lambda v: v[:nb], x)) for x in exc)
+            fn, kw = make_rk4(a, sim, jax.tree_util.tree_map(lambda v: v[:nb], exc), name)
+            first, steady = timed(fn, 1)
+            row(name, nb, first, steady, **kw)
+    if a.processes > 1:
+        fields = {}
+        for kind in tuple(f"modal_{d}" for d in dtypes) + tuple(k for k in rk4s if k != "rk4"):
+            if kind.startswith("modal_"):
+                _, fields = make_modal(a, sim, jax.tree_util.tree_map(lambda v: v[:1], exc), kind[6:], modal_opts)
             else:
-                e_r = (None,) * len(rsim.system.meshes)
-            run, steps, h, _ = rk4_runner(rsim, e_r, h_lim)
-            f = parallel(run, a.workers)
-            first, steady = timed(lambda: f(jnp.asarray(sp[:nb]), jnp.asarray(ld[:nb]), e_r), 1)
-            row(name, nb, first, steady, dtype="float64", workers=a.workers, steps_per_sample=steps,
-                step_us=round(h * 1e6, 3), rk4_preset=preset)
-    best = {r["solver"] + ("" if r["dtype"] == "float64" else "_f32"): r["kept_draw_s_per_s"] for r in rows}
-    ratios = {f"modal_over_{k}": round(best["modal"] / v, 2) for k, v in best.items() if k != "modal"}
+                h_max = RK4_CASES[kind][2]
+                fields = dict(dtype="float64", rk4_preset=RK4_CASES[kind][0],
+                              steps_per_sample=max(1, int(math.ceil(1.0 / (a.fs * h_max) - 1e-9))))
+            first, steady = in_processes(kind, a.processes, a.repeats if kind.startswith("modal") else 1, argv)
+            row(kind.split("_float")[0] if kind.startswith("modal_") else kind, a.batch, first, steady,
+                processes=a.processes, **fields)
+    best = {}
+    for r in rows:
+        key = r["solver"] + ("" if r["dtype"] == "float64" else "_f32") + ("" if r["processes"] == 1 else
+                                                                              f"_x{r['processes']}")
+        best[key] = r["kept_draw_s_per_s"]
+    ratios = {}
+    for top in ("modal", f"modal_x{a.processes}"):        # one process against one-process rows only
+        if top in best:
+            ratios.update({f"{top}_over_{k}": round(best[top] / v, 2) for k, v in best.items()
+                           if not k.startswith("modal") and (top != "modal" or "_x" not in k)})
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     doc = {"benchmark": "bench_batch", "machine": machine(), "loadavg": load, "draw_s": round(draw_s, 2),
            "speed_rps": SPEED, "load_nm": LOAD, "rows": rows, "ratios": ratios}
     print(json.dumps(doc, indent=2))
     if not a.json:
-        keys = ["solver", "dtype", "batch", "workers", "steps_per_sample", "compile_s", "steady_s",
+        keys = ["solver", "dtype", "batch", "processes", "steps_per_sample", "compile_s", "steady_s",
                 "kept_draw_s_per_s"]
         print()
         print("  ".join(f"{k:>17s}" for k in keys))

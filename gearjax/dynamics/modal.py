@@ -977,10 +977,13 @@ class ModalSolver(eqx.Module):
     and channels, solved by `ModalETDRK4` in diffrax.
 
     sim: a `Simulator` (its system, fs_hz, n_out, n_lead, channels, phase);
-    steps_per_sample: ETDRK4 steps per output sample (default: steps of at most 10 us, the
-        force sub-sampled every 1.25 us (n_sub 8), at least 2 per sample; at most 5 us and at
-        least 4 per sample when the GMS table has jumps, spur pairs; docs/performance.md);
-    n_sub: sub-samples per step of the state-independent force (even; default 8);
+    steps_per_sample: ETDRK4 steps per output sample (default: in the state phase steps of
+        at most 20 us, at least 1 per sample; in the nominal phase at most 10 us, at least 2
+        per sample; at most 5 us and at least 4 per sample when the GMS table has jumps, spur
+        pairs; docs/performance.md);
+    n_sub: sub-samples per step of the state-independent force (even; default 8, and with
+        the state phase's default steps of a jump-free mesh as many as keep them at most
+        1.25 us apart: 16 at 50 kHz);
     block: output samples per block, over which the mesh phase is linearised (default 8;
         with GMS jumps at most 0.2 ms of samples: the jump times follow the straight line);
     blocks_per_step: blocks per diffrax step (default 32: 512 samples; fewer for short signals);
@@ -1006,7 +1009,8 @@ class ModalSolver(eqx.Module):
     n_out: int = eqx.field(static=True, default=0)        # output samples (at the simulator's fs_hz)
     filtered: tuple = eqx.field(static=True, default=())  # per channel: low-passed (accelerations)
 
-    def __init__(self, sim, steps_per_sample: Optional[int] = None, n_sub: int = 8, block: Optional[int] = None,
+    def __init__(self, sim, steps_per_sample: Optional[int] = None, n_sub: Optional[int] = None,
+                 block: Optional[int] = None,
                  dtype: str = "float64",
                  phase: Optional[str] = None, excitation_table="auto", max_speed_rps: float = 100.0,
                  blocks_per_step: int = 32):
@@ -1031,11 +1035,21 @@ class ModalSolver(eqx.Module):
         # a table over several mesh periods (a faulted tooth, `gearjax.mesh.faults`): the
         # cells within one period, with their increments per period
         cells = tuple(gms_jump_cells(m.gms, periods=int(getattr(m, "n_periods", 1))) for m in system.meshes)
-        if steps_per_sample is None:     # a GMS with jumps (spur) moves the phase hardest: <= 5 us; else the
-            # force's sub-samples (n_sub per step) set the accuracy: at 2.5 us (20 us steps) the ten
-            # largest mesh harmonics of khk DIN 7 are 3.8 % off in the nominal phase, at 1.25 us
-            # within 0.6 % (scripts/accuracy_fast.py, docs/performance.md)
-            steps_per_sample = max(4, math.ceil(2e5 / fs - 1e-9)) if jumps else max(2, math.ceil(1e5 / fs - 1e-9))
+        phase = sim.phase if phase is None else phase
+        _checks.choice("phase", phase, PHASES)
+        # default steps (scripts/accuracy_fast.py against ETDRK4 at 0.625 us, docs/performance.md):
+        # a GMS with jumps (spur) moves the phase hardest: <= 5 us, 8 sub-samples. Else the force's
+        # sub-samples set the accuracy, at most 1.25 us apart: 20 us steps (8 sub-samples of 2.5 us)
+        # put the ten largest mesh harmonics of khk DIN 7 3.8 % off in the nominal phase. With 16
+        # sub-samples of 1.25 us, 20 us steps are within 0.72 % in the state phase (khk, phm09) but
+        # 2.0 % off in the nominal phase (khk), which keeps 10 us steps (0.52 %)
+        default_sub = steps_per_sample is None and n_sub is None and not jumps and phase == "state"
+        if steps_per_sample is None:
+            steps_per_sample = (max(4, math.ceil(2e5 / fs - 1e-9)) if jumps else
+                                max(1, math.ceil(5e4 / fs - 1e-9)) if phase == "state" else
+                                max(2, math.ceil(1e5 / fs - 1e-9)))
+        if n_sub is None:
+            n_sub = max(8, 2 * math.ceil(8e5 / (2 * fs * steps_per_sample) - 1e-9)) if default_sub else 8
         if block is None:                # jumps: the phase's straight line over <= 0.2 ms (docs/performance.md)
             block = max(1, min(8, int(round(2e-4 * fs)))) if jumps else 8
         S = _checks.integer("steps_per_sample", steps_per_sample, 1, 1000)
@@ -1045,8 +1059,6 @@ class ModalSolver(eqx.Module):
         block = _checks.integer("block", block, 1, 100_000)
         blocks_per_step = _checks.integer("blocks_per_step", blocks_per_step, 1, 100_000)
         _checks.choice("dtype", dtype, ("float64", "float32"))
-        phase = sim.phase if phase is None else phase
-        _checks.choice("phase", phase, PHASES)
         for j, m in enumerate(system.meshes):
             g = np.asarray(m.gms)
             if phase == "state" and float(g.min()) < 0.05 * float(g.mean()):
