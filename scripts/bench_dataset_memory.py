@@ -7,6 +7,10 @@ the process's high-water mark (`resource.getrusage(RUSAGE_SELF).ru_maxrss`, Linu
 sampled before and after; the issue's bound is 4 GB. Prints a table and a JSON line.
 
     python scripts/bench_dataset_memory.py [--draws 10000] [--duration 1] [--vmap-width 64] [--out DIR] [--keep]
+                                           [--workers N] [--chunk-size N]
+
+--workers N runs the chunks on N local Dask worker processes (`gearjax dataset --workers N`);
+the peak RSS is then this (coordinating) process's alone.
 """
 from __future__ import annotations
 
@@ -34,6 +38,8 @@ def main(argv=None):
     ap.add_argument("--solver", default="modal")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep the store")
+    ap.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: in process)")
+    ap.add_argument("--chunk-size", type=int, default=None, help="samples per chunk (default: the runner's)")
     a = ap.parse_args(argv)
     rss0 = _rss_gib()
     import gearjax.datasets as D
@@ -45,13 +51,15 @@ def main(argv=None):
     out = root / "big.zarr"
     try:
         t0 = time.perf_counter()
-        s = D.generate(spec, out)
+        s = D.generate(spec, out, chunk_size=a.chunk_size, workers=a.workers)
         wall = time.perf_counter() - t0
         res = {"benchmark": "dataset_memory", "preset": a.preset, "samples": spec.n_samples,
                "duration_s": a.duration, "fs_hz": a.fs, "channels": list(spec.channels), "solver": a.solver,
                "vmap_width": a.vmap_width, "chunk_size": s.get("chunk_size"), "chunks": s.get("chunks"),
                "store_gib": round(s["store_bytes"] / 2**30, 3), "wall_s": round(wall, 1),
-               "kept_draw_seconds_per_s": s["kept_draw_seconds_per_s"],
+               "workers": a.workers, "kept_draw_seconds_per_s": s["kept_draw_seconds_per_s"],
+               "kept_draw_seconds_per_s_incl_compile": s.get("kept_draw_seconds_per_s_incl_compile"),
+               "setup_and_compile_s": s.get("setup_and_compile_s"),
                "rss_before_gib": round(rss0, 3), "peak_rss_gib": round(_rss_gib(), 3), "bound_gib": 4.0 * 1e9 / 2**30}
     finally:
         if not a.keep:
