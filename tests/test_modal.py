@@ -238,6 +238,23 @@ def test_gradients_match_finite_differences():
     assert float(gs) > 0            # larger profile errors, more vibration
 
 
+@pytest.mark.parametrize("preset,fs,kw,expect", [
+    ("khk", FS, dict(), (1, 16)),                            # state phase, no jumps: 20 us, 1.25 us sub-samples
+    ("khk", FS, dict(phase="nominal"), (2, 8)),              # nominal: 10 us (20 us: 2.0 % off in harmonics)
+    ("khk", 20_000.0, dict(), (3, 14)),                      # 16.7 us steps, 1.19 us sub-samples
+    ("khk", FS, dict(steps_per_sample=2), (2, 8)),           # explicit steps: 8 sub-samples, as before
+    ("khk", FS, dict(n_sub=4), (1, 4)),
+    ("bgu_spur_17_38", FS, dict(), (4, 8)),                  # GMS jumps: 5 us
+])
+def test_default_steps(preset, fs, kw, expect):
+    """The default steps and sub-samples per output sample that the accuracy table of
+    docs/performance.md was measured with (scripts/accuracy_fast.py)."""
+    sim = Simulator(get_train(preset), fs_hz=fs, duration_s=0.002, settle_s=0.0)
+    solver = ModalSolver(sim, **kw)
+    assert (solver.st.S, solver.st.M) == expect
+    assert solver.st.h / solver.st.M <= 1.25e-6 * (1 + 1e-9) or "n_sub" in kw
+
+
 @pytest.mark.parametrize("kw,field", [
     (dict(steps_per_sample=0), "steps_per_sample"),
     (dict(n_sub=3), "n_sub"),
