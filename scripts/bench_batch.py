@@ -139,10 +139,10 @@ def rk4_runner(sim: Simulator, table, h_max: float):
     return run, steps, h, n_total
 
 
-def make_modal(a, sim, exc, dtype, modal_opts):
-    """A zero-argument call of the modal solver on draws exc, and its row fields."""
+def make_modal(a, sim, exc, B, dtype, modal_opts):
+    """A zero-argument call of the modal solver on B draws exc (None: ideal profiles), and
+    its row fields."""
     solver = ModalSolver(sim, dtype=dtype, **modal_opts)
-    B = jax.tree_util.tree_leaves(exc)[0].shape[0] if exc is not None else a.batch
     sp, ld = jnp.full(B, SPEED), jnp.full(B, LOAD)
     solver.check_inputs(sp, ld, exc)
     points = solver.table_points(exc)
@@ -159,13 +159,12 @@ def make_modal(a, sim, exc, dtype, modal_opts):
 RK4_CASES = {"rk4": None, "rk4_spur_6.25us": ("bgu_spur_17_38", 0, 6.25e-6)}
 
 
-def make_rk4(a, sim, exc, name):
-    """A zero-argument call of the plain RK4 baseline `name` on the first draws of exc."""
+def make_rk4(a, sim, exc, B, name):
+    """A zero-argument call of the plain RK4 baseline `name` on B draws exc (None: ideal)."""
     preset, grade, h_max = (a.preset, a.grade, None) if RK4_CASES[name] is None else RK4_CASES[name]
     rsim = sim if preset == a.preset else Simulator(get_train(preset), fs_hz=a.fs, duration_s=a.duration)
     w_max = float(np.max(np.asarray(rsim.system.modal_omega)))
     h_lim = 2.5 / w_max if h_max is None else h_max
-    B = jax.tree_util.tree_leaves(exc)[0].shape[0] if exc is not None else a.batch
     if grade:
         e_r = tuple(jax.vmap(lambda e: PeriodicForce.from_excitation(e, 256))(x) for x in exc)
     else:
@@ -181,10 +180,10 @@ def _draws(sim, a, lo, hi):
     return sim.draw_excitations(draw_keys(0, np.arange(lo, hi)), spec)
 
 
-def _make(a, sim, exc, kind, modal_opts):
+def _make(a, sim, exc, B, kind, modal_opts):
     if kind.startswith("modal_"):
-        return make_modal(a, sim, exc, kind[len("modal_"):], modal_opts)
-    return make_rk4(a, sim, exc, kind)
+        return make_modal(a, sim, exc, B, kind[len("modal_"):], modal_opts)
+    return make_rk4(a, sim, exc, B, kind)
 
 
 def child_main(a, modal_opts):
@@ -195,7 +194,7 @@ def child_main(a, modal_opts):
     sim = Simulator(get_train(a.preset), fs_hz=a.fs, duration_s=a.duration)
     exc = _draws(sim, a, i * b, (i + 1) * b)
     block(exc)
-    fn, _ = _make(a, sim, exc, kind, modal_opts)
+    fn, _ = _make(a, sim, exc, b, kind, modal_opts)
     t0 = time.perf_counter()
     block(fn())
     print(f"ready {time.perf_counter() - t0:.6f}", flush=True)
@@ -285,7 +284,7 @@ def main(argv=None):
     rk4s = () if "rk4" in skip else tuple(RK4_CASES)
     if "single" not in skip:
         for dtype in dtypes:
-            fn, kw = make_modal(a, sim, exc, dtype, modal_opts)
+            fn, kw = make_modal(a, sim, exc, a.batch, dtype, modal_opts)
             first, steady = timed(fn, a.repeats)
             row("modal", a.batch, first, steady, **kw)
         if "previous" not in skip:
@@ -297,14 +296,14 @@ def main(argv=None):
             row("previous", nb, first, steady, dtype="float64", steps_per_sample=sim.steps)
         for name in rk4s:
             nb = min(a.rk4_batch, a.batch)
-            fn, kw = make_rk4(a, sim, jax.tree_util.tree_map(lambda v: v[:nb], exc), name)
+            fn, kw = make_rk4(a, sim, jax.tree_util.tree_map(lambda v: v[:nb], exc), nb, name)
             first, steady = timed(fn, 1)
             row(name, nb, first, steady, **kw)
     if a.processes > 1:
         fields = {}
         for kind in tuple(f"modal_{d}" for d in dtypes) + tuple(k for k in rk4s if k != "rk4"):
             if kind.startswith("modal_"):
-                _, fields = make_modal(a, sim, jax.tree_util.tree_map(lambda v: v[:1], exc), kind[6:], modal_opts)
+                _, fields = make_modal(a, sim, jax.tree_util.tree_map(lambda v: v[:1], exc), 1, kind[6:], modal_opts)
             else:
                 h_max = RK4_CASES[kind][2]
                 fields = dict(dtype="float64", rk4_preset=RK4_CASES[kind][0],
