@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["periodic_interp", "rfft_power_weights", "wrap", "wrap_index"]
+__all__ = ["periodic_interp", "rfft_power_weights", "wrap", "wrap_index", "wrap_int"]
 
 
 def wrap(x, period):
@@ -20,6 +20,12 @@ def wrap_index(i, n: int):
     """An integer index in [-n, 2n) (a floor of `wrap`'s result, or that plus one) into
     [0, n), without the integer remainder."""
     return jnp.where(i < 0, i + n, jnp.where(i >= n, i - n, i))
+
+
+def wrap_int(x, n: int):
+    """An integer-valued float array x (e.g. a mesh count) modulo n as int32 indices in
+    [0, n): `wrap`, then `wrap_index` for the ends that round-off puts at n."""
+    return wrap_index(wrap(x, float(n)).astype(jnp.int32), n)
 
 
 def periodic_interp(values, u):

@@ -71,7 +71,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from .._interp import periodic_interp, wrap, wrap_index
+from .._interp import periodic_interp, wrap, wrap_index, wrap_int
 from .antialias import decimate_centred
 from .assembly import System, with_damping
 from .etdrk4 import _block_fn
@@ -379,7 +379,7 @@ class _Jumps:
 
     def at(self, ci: int, count):
         c = self.ci[ci]
-        p = wrap_index(wrap(count, float(self.P)).astype(jnp.int32), self.P) if self.P > 1 else 0
+        p = wrap_int(count, self.P) if self.P > 1 else 0
         i0 = p * self.n1 + c
         i1 = (i0 + 1) % self.n
         if self.tab.ndim == 2:                                                 # per draw
@@ -395,16 +395,7 @@ def _gms_value(gms, cells, tau, periods: int = 1):
     (`_Jumps`)."""
     B = tau.shape[-1]
     if isinstance(gms, BatchedGMS):
-        tab = gms.table                                   # (B, n)
-        n = tab.shape[-1]
-        P = gms.n_periods
-        u = jnp.mod(tau, float(P)) * (n / P)
-        fl = jnp.floor(u)
-        i = wrap_index(fl.astype(jnp.int32), n)
-        wgt = u - fl
-        k = ((1.0 - wgt) * jnp.take_along_axis(tab.T, i, 0)
-             + wgt * jnp.take_along_axis(tab.T, wrap_index(i + 1, n), 0))
-        return k, _Jumps(gms, (), P, B)
+        return _table_lookup(gms.table, tau, gms.n_periods), _Jumps(gms, (), gms.n_periods, B)
     n = gms.shape[-1]
     # the remainder of tau first, as the Simulator's MeshData.stiffness: with the product first
     # (one wrap of tau n / P) the spur gradient test's d RMS / d zeta moved by 6e-4 while its
@@ -475,8 +466,8 @@ def _exc_jumps(exc, n, kind: str):
     else:
         m = n - jnp.floor(eps_p)[None]
         col = -1
-    ip = wrap_index(wrap(m, exc.z_p).astype(jnp.int32), exc.z_p)
-    ig = wrap_index(wrap(m, exc.z_g).astype(jnp.int32), exc.z_g)
+    ip = wrap_int(m, exc.z_p)
+    ig = wrap_int(m, exc.z_g)
     Pc = exc.P[:, :, col]                                    # (B, z_p)
     Gc = exc.G[:, :, col]
     val = jnp.take_along_axis(Pc.T, ip, 0) + jnp.take_along_axis(Gc.T, ig, 0)
@@ -810,14 +801,14 @@ def _with_fault_force(e, fault, B: int):
     return PeriodicForce(values=vals, n_per_mesh=n, lookup=getattr(e, "lookup", "mesh"))
 
 
-def _table_lookup(tab, tau):
-    """Per-draw periodic table (B, n) over one mesh period at tau (T, B) (linear)."""
+def _table_lookup(tab, tau, periods: int = 1):
+    """Per-draw periodic table (B, n) over `periods` mesh periods at tau (T, B) (linear)."""
     n = tab.shape[-1]
-    u = jnp.mod(tau, 1.0) * n
+    u = jnp.mod(tau, float(periods)) * (n / periods)
     fl = jnp.floor(u)
     i0 = wrap_index(fl.astype(jnp.int32), n)
     wg = u - fl
-    return (1 - wg) * jnp.take_along_axis(tab.T, i0, 0) + wg * jnp.take_along_axis(tab.T, wrap_index(i0 + 1, n), 0)
+    return (1.0 - wg) * jnp.take_along_axis(tab.T, i0, 0) + wg * jnp.take_along_axis(tab.T, wrap_index(i0 + 1, n), 0)
 
 
 # ------------------------------------------------------------------ diffrax pieces

@@ -58,7 +58,7 @@ import numpy as np
 
 from .. import _checks
 from .._cache import BoundedCache
-from .._interp import wrap, wrap_index
+from .._interp import wrap_int
 from .deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
                          _geometry_numbers, draw_with_args, e_wheel, profile_coordinates,
                          profile_draw_args, row_coordinates, row_positions)
@@ -124,8 +124,8 @@ def _force(exc: MeshExcitation, tau):
     j = jnp.arange(exc.n_pairs, dtype=jnp.float64)
     m = jnp.floor(tau)[..., None] - j                       # engagement mesh count of each pair
     lam = (tau[..., None] - m) / exc.eps_alpha
-    ip = wrap_index(wrap(m, exc.z_p).astype(jnp.int32), exc.z_p)     # pinion / gear tooth in that pair
-    ig = wrap_index(wrap(m, exc.z_g).astype(jnp.int32), exc.z_g)
+    ip = wrap_int(m, exc.z_p)                               # pinion / gear tooth in that pair
+    ig = wrap_int(m, exc.z_g)
     n = exc.P.shape[-1]
     u = lam / exc.lam_max * (n - 1)
     i0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, n - 2)
