@@ -188,16 +188,17 @@ def _make(a, sim, exc, B, kind, modal_opts):
 
 def child_main(a, modal_opts):
     """A --processes child: build its call on draws [i B/N, (i+1) B/N), run it once (compile),
-    print 'ready <first s>', then one timed call per 'go' line on stdin ('done <s>')."""
+    print 'ready <first s> <row fields as JSON>', then one timed call per 'go' line on stdin
+    ('done <s>')."""
     kind, i, n = _CHILD.split(":")[0], int(_CHILD.split(":")[1]), int(_CHILD.split(":")[2])
     b = a.batch // n
     sim = Simulator(get_train(a.preset), fs_hz=a.fs, duration_s=a.duration)
     exc = _draws(sim, a, i * b, (i + 1) * b)
     block(exc)
-    fn, _ = _make(a, sim, exc, b, kind, modal_opts)
+    fn, fields = _make(a, sim, exc, b, kind, modal_opts)
     t0 = time.perf_counter()
     block(fn())
-    print(f"ready {time.perf_counter() - t0:.6f}", flush=True)
+    print(f"ready {time.perf_counter() - t0:.6f} {json.dumps(fields, separators=(',', ':'))}", flush=True)
     for line in sys.stdin:
         if line.strip() != "go":
             break
@@ -207,21 +208,23 @@ def child_main(a, modal_opts):
 
 
 def in_processes(kind, n, repeats, argv):
-    """(first-call seconds, median wall seconds of n concurrent calls) of `kind` in n child
-    processes (module doc)."""
+    """(first-call seconds, median wall seconds of n concurrent calls, the row fields) of
+    `kind` in n child processes (module doc)."""
     procs = [subprocess.Popen([sys.executable, __file__, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                               text=True, env={**os.environ, "GEARJAX_BENCH_CHILD": f"{kind}:{i}:{n}"})
              for i in range(n)]
     try:
         def wait(tag):
-            vals = []
+            lines = []
             for p in procs:
-                line = p.stdout.readline().split()
+                line = p.stdout.readline().split(maxsplit=2)
                 if not line or line[0] != tag:
                     raise RuntimeError(f"bench_batch child ({kind}) failed (exit {p.poll()})")
-                vals.append(float(line[1]))
-            return vals
-        first = max(wait("ready"))
+                lines.append(line)
+            return lines
+        ready = wait("ready")
+        first = max(float(r[1]) for r in ready)
+        fields = json.loads(ready[0][2])
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -238,7 +241,7 @@ def in_processes(kind, n, repeats, argv):
                 pass
             p.wait()
     steady = float(np.median(walls))
-    return first + steady, steady
+    return first + steady, steady, fields
 
 
 def main(argv=None):
@@ -300,15 +303,9 @@ def main(argv=None):
             first, steady = timed(fn, 1)
             row(name, nb, first, steady, **kw)
     if a.processes > 1:
-        fields = {}
         for kind in tuple(f"modal_{d}" for d in dtypes) + tuple(k for k in rk4s if k != "rk4"):
-            if kind.startswith("modal_"):
-                _, fields = make_modal(a, sim, jax.tree_util.tree_map(lambda v: v[:1], exc), 1, kind[6:], modal_opts)
-            else:
-                h_max = RK4_CASES[kind][2]
-                fields = dict(dtype="float64", rk4_preset=RK4_CASES[kind][0],
-                              steps_per_sample=max(1, int(math.ceil(1.0 / (a.fs * h_max) - 1e-9))))
-            first, steady = in_processes(kind, a.processes, a.repeats if kind.startswith("modal") else 1, argv)
+            first, steady, fields = in_processes(kind, a.processes, a.repeats if kind.startswith("modal") else 1,
+                                                 argv)
             row(kind.split("_float")[0] if kind.startswith("modal_") else kind, a.batch, first, steady,
                 processes=a.processes, **fields)
     best = {}
