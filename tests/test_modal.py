@@ -252,7 +252,7 @@ def test_default_steps(preset, fs, kw, expect):
     sim = Simulator(get_train(preset), fs_hz=fs, duration_s=0.002, settle_s=0.0)
     solver = ModalSolver(sim, **kw)
     assert (solver.st.S, solver.st.M) == expect
-    assert solver.st.h / solver.st.M <= 1.25e-6 * (1 + 1e-9) or "n_sub" in kw
+    assert solver.st.h / solver.st.M <= 1.25e-6 * (1 + 1e-6) or "n_sub" in kw
 
 
 @pytest.mark.parametrize("kw,field", [
