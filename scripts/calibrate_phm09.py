@@ -90,8 +90,7 @@ def fit(df: pd.DataFrame, cfg: CalibrationConfig, grid: list, log=print):
 def order_table(prob, res) -> pd.DataFrame:
     """Measured and fitted order amplitudes [g, 0-peak] per point, channel and order."""
     u = prob.to_u(np.array([res.values[n] for n in prob.names]))
-    G, P = prob.gram(u)
-    _, la = prob.objective.predictions(u, G, P)
+    _, la = prob.objective.predictions(u, prob.gram(u))
     la, meas = np.asarray(la), prob.targets.log_amp
     rows = []
     for i, p in prob.points.iterrows():

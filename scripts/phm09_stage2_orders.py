@@ -40,7 +40,7 @@ def _problem(df, channels, **kw):
 def _unit_load_amplitudes(prob, u):
     """(S, C, 2) amplitudes [g] at orders 8 and 16 of the load basis response at LOAD_NM
     (draws power-averaged)."""
-    _, P = prob.gram(u)
+    P = prob.gram(u).projections()
     A = np.abs(np.asarray(P))[:, :, :, 1, :] * LOAD_NM               # (S, D, C, O)
     return np.sqrt((A ** 2).mean(axis=1))
 

@@ -32,9 +32,9 @@ def test_with_geometry_equals_a_fresh_problem(problem):
     fresh = CalibrationProblem(_table(), CalibrationConfig(**BASE, geometry=g))
     moved = problem.with_geometry(g)
     assert moved.config.geometry == g
-    G0, _ = problem.gram(problem.u0)
-    G1, _ = moved.gram(moved.u0)
-    G2, _ = fresh.gram(fresh.u0)
+    G0 = problem.gram(problem.u0).X
+    G1 = moved.gram(moved.u0).X
+    G2 = fresh.gram(fresh.u0).X
     np.testing.assert_allclose(np.asarray(G1), np.asarray(G2), rtol=1e-6, atol=1e-6 * float(np.abs(G2).max()))
     assert float(np.abs(np.asarray(G1) - np.asarray(G0)).max()) > 1e-2 * float(np.abs(G0).max())
 

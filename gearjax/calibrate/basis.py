@@ -1,4 +1,4 @@
-"""Basis simulations and their statistics (Gram matrices, order projections).
+"""Basis simulations and their statistics (spectra, for powers and order amplitudes).
 
 With `phase="nominal"` the model is linear time-varying in (1, load, profile errors),
 so a signal is an exact superposition of basis responses solved once per damping value:
@@ -8,11 +8,16 @@ draws at every speed (common random numbers: `gearjax.random.draw_keys(seed, ran
 Each basis response contains b0, so a combination with load L and error scales s_k is
 y = b0 + sum_k c_k (b_k - b0), i.e. coefficients (1 - sum c, c_1, ...) on (b0, b1, ...).
 
-The mean-removed power of a combination c is c^T G c with the Gram matrix
-G_ab = sum_f w_f Re(B_a,f conj B_b,f) / n^2 of the rFFT of the basis (Parseval; w: the
-one-sided weights of `gearjax._interp.rfft_power_weights`, zero outside `band_hz`);
-the amplitude at input-shaft order K is |c^T P| with P the Hann-windowed projections of
-the basis on exp(-2 pi i K f_in t) (Harris, Proc. IEEE 66 (1978), coherent gain 1/2).
+The statistics of a solve are the rFFT spectra X of the basis responses (`Spectra`),
+from which the loss takes what it needs for any linear transmission path H(f) of the
+record (circular: the record is treated as one period, as the FFT does; H = 1 without a
+path): the mean-removed power of a combination c is sum_f w_f |H_f sum_a c_a X_a,f|^2
+(Parseval; w: the one-sided weights of `gearjax._interp.rfft_power_weights` / n^2, zero
+outside `band_hz`), and its amplitude at input-shaft order K is the Hann-windowed
+projection sum_t y_t E_t, E_t = hann_t exp(-2 pi i K f_in t) 2 / sum(hann) (Harris, Proc.
+IEEE 66 (1978), coherent gain 1/2), of the filtered record y = irfft(H X): written in the
+frequency domain, sum_k (H_k Y_k L+_k + conj(H_k Y_k) L-_k) with L+ = ifft(E), L- =
+fft(E) / n on the bins of the negative frequencies (none at DC and Nyquist), exact.
 """
 from __future__ import annotations
 
@@ -29,7 +34,7 @@ from ..dynamics.simulate import Simulator
 from ..random import draw_keys
 from .parameters import zeta_per_mode
 
-__all__ = ["Basis", "build_basis", "power_weights", "basis_stats", "basis_stats_vjp"]
+__all__ = ["Basis", "Spectra", "build_basis", "power_weights", "basis_stats", "basis_stats_vjp"]
 
 
 def power_weights(n: int, fs: float, band: Optional[tuple] = None) -> np.ndarray:
@@ -49,6 +54,51 @@ def order_projections(speeds, orders, n: int, fs: float) -> np.ndarray:
     return E
 
 
+def line_spectra(E: np.ndarray) -> tuple:
+    """(L+, L-), each (S, max(1, O), n // 2 + 1): the projections E (S, n, O) on the rFFT
+    bins, sum_t y_t E_t = sum_k Re-linear (X_k L+_k + conj(X_k) L-_k), X = rfft(y) (module
+    doc)."""
+    n = E.shape[1]
+    F = n // 2 + 1
+    Lp = np.fft.ifft(E, axis=1)[:, :F]                   # sum_t E_t e^{+2 pi i k t / n} / n
+    Lm = np.fft.fft(E, axis=1)[:, :F] / n                # the bin n - k, for the conjugate half
+    Lm[:, 0] = 0.0
+    if n % 2 == 0:
+        Lm[:, -1] = 0.0
+    return np.moveaxis(Lp, 1, 2), np.moveaxis(Lm, 1, 2)
+
+
+class Spectra(eqx.Module):
+    """The statistics of a basis solve: X (S, D, nb, C, F) rFFT spectra of the responses,
+    and the constants that turn them into powers and order amplitudes (module doc):
+    weights (F,), lines_pos / lines_neg (S, max(1, O), F), freq_hz (F,)."""
+
+    X: jax.Array
+    weights: jax.Array
+    lines_pos: jax.Array
+    lines_neg: jax.Array
+    freq_hz: jax.Array
+    n_samples: int = eqx.field(static=True)
+
+    def moments(self, c, speed_index, H=None):
+        """Band power (P, D, C) and complex order amplitudes (P, D, C, O) of the combinations
+        c (P, nb) at the points' speeds (P,) through the path H (C, F) (None: H = 1)."""
+        Y = jnp.einsum("pa,pdacf->pdcf", c.astype(jnp.complex128), self.X[speed_index])
+        if H is not None:
+            if self.n_samples % 2 == 0:                                 # a real signal's Nyquist bin
+                H = H.at[:, -1].set(jnp.real(H[:, -1]))
+            Y = Y * H[None, None]
+        power = jnp.einsum("pdcf,f->pdc", jnp.abs(Y) ** 2, self.weights)
+        amp = (jnp.einsum("pdcf,pOf->pdcO", Y, self.lines_pos[speed_index])
+               + jnp.einsum("pdcf,pOf->pdcO", jnp.conj(Y), self.lines_neg[speed_index]))
+        return power, amp
+
+    def projections(self):
+        """(S, D, C, nb, max(1, O)) complex order amplitudes of each basis response (H = 1)."""
+        return (jnp.einsum("sdacf,sOf->sdcaO", self.X, self.lines_pos)
+                + jnp.einsum("sdacf,sOf->sdcaO", jnp.conj(self.X), self.lines_neg))
+
+
 class Basis(eqx.Module):
     """Basis solves of a calibration (a pytree: jitted functions of it are compiled once
     per structure). shape = (S speeds, D draws, nb basis responses, C channels)."""
@@ -58,7 +108,9 @@ class Basis(eqx.Module):
     speed: jax.Array                      # (S * D * nb,) [rps]
     load: jax.Array                       # (S * D * nb,) [N m]
     weights: jax.Array                    # (n_out // 2 + 1,) power weights
-    projections: jax.Array                # (S, n_out, max(1, O)) complex
+    lines_pos: jax.Array                  # (S, max(1, O), n_out // 2 + 1) complex (`line_spectra`)
+    lines_neg: jax.Array
+    freq_hz: jax.Array                    # (n_out // 2 + 1,) [Hz]
     shape: tuple = eqx.field(static=True)
     n_modes: int = eqx.field(static=True)
 
@@ -68,17 +120,14 @@ class Basis(eqx.Module):
         s, d, nb, _ = self.shape
         return s * d * nb
 
-    def stats(self, damping):
-        """G (S, D, C, nb, nb) power Gram matrices and P (S, D, C, nb, max(1, O)) complex
-        order projections of the basis for the damping group values (k,) (pure)."""
+    def stats(self, damping) -> Spectra:
+        """The `Spectra` of the basis for the damping group values (k,) (pure)."""
         sim = self.sim.with_damping(zeta_per_mode(damping, self.n_modes))
         y = jax.vmap(lambda s, l, e: sim(s, l, e))(self.speed, self.load, self.excitations)
         S, D, nb, C = self.shape
-        y = y.reshape(S, D, nb, C, -1)
-        X = jnp.fft.rfft(y, axis=-1)
-        G = jnp.einsum("sdacf,sdbcf,f->sdcab", X, jnp.conj(X), self.weights).real
-        P = jnp.einsum("sdact,stO->sdcaO", y.astype(jnp.complex128), self.projections)
-        return G, P
+        X = jnp.fft.rfft(y.reshape(S, D, nb, C, -1), axis=-1)
+        return Spectra(X=X, weights=self.weights, lines_pos=self.lines_pos, lines_neg=self.lines_neg,
+                       freq_hz=self.freq_hz, n_samples=y.shape[-1])
 
 
 @eqx.filter_jit
@@ -88,7 +137,7 @@ def basis_stats(basis: Basis, damping):
 
 
 @eqx.filter_jit
-def basis_stats_vjp(basis: Basis, damping, cotangent):
+def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
     """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values."""
     return jax.vjp(basis.stats, damping)[1](cotangent)[0]
 
@@ -119,8 +168,10 @@ def build_basis(sim: Simulator, speeds, spec, draws: int, seed: int, split_terms
 
     exc = tuple(jax.tree_util.tree_map(stack, *[b[j] for b in per_basis]) for j in range(len(terms[0])))
     load = np.array([0.0, 1.0] + [0.0] * (nb - 2))
+    lp, lm = line_spectra(order_projections(speeds, orders, sim.n_out, sim.fs_hz))
     return Basis(sim=sim, excitations=exc, speed=jnp.repeat(jnp.asarray(speeds, jnp.float64), draws * nb),
                  load=jnp.tile(jnp.asarray(load), S * draws),
                  weights=jnp.asarray(power_weights(sim.n_out, sim.fs_hz, band_hz)),
-                 projections=jnp.asarray(order_projections(speeds, orders, sim.n_out, sim.fs_hz)),
+                 lines_pos=jnp.asarray(lp), lines_neg=jnp.asarray(lm),
+                 freq_hz=jnp.asarray(np.fft.rfftfreq(sim.n_out, 1.0 / sim.fs_hz)),
                  shape=(S, draws, nb, len(sim.channel_names)), n_modes=len(sim.natural_frequencies_hz))

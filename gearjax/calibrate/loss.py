@@ -1,9 +1,11 @@
 """The calibration loss as a function of the parameters and the basis statistics.
 
 Predictions per operating point p and channel c, from the combination coefficients c_p
-of the basis (`gearjax.calibrate.basis`), the gains g_c and the noise floors n_c:
-RMS^2 = g_c^2 mean_draws(c_p^T G c_p) + n_c^2 (draws power-averaged) and order amplitude
-A = g_c sqrt(mean_draws |c_p^T P|^2). The loss is the mean squared log-RMS residual over
+of the basis (`gearjax.calibrate.basis`), the transmission path H_c (free group "path":
+one resonance per channel, `gearjax.chain.MeasurementChain`'s parametric path; else
+H = 1), the gains g_c and the noise floors n_c: RMS^2 = g_c^2 mean_draws(P_H(c_p)) + n_c^2
+(draws power-averaged; P_H the band power of the combination through H) and order
+amplitude A = g_c sqrt(mean_draws |A_H(c_p)|^2) (`Spectra.moments`). The loss is the mean squared log-RMS residual over
 (point, channel) plus the mean over order targets of `order_weight` (per order) times
 the squared log-amplitude residual (scaled to the same count).
 """
@@ -16,15 +18,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..chain import ChainParams, MeasurementChain, Resonance
+from .basis import Spectra
 from .parameters import ERROR_TERMS, FIXED_VALUES, Parameters
 from .targets import Targets
 
-__all__ = ["Objective", "objective_value_and_grad"]
+__all__ = ["Objective", "objective_value_and_grad", "path_response"]
+
+# The transmission path's form (values are traced: `path_response`).
+_PATH = MeasurementChain(resonances=(Resonance(1000.0),), direct_gain=1.0)
+
+
+def path_response(freq_hz, hz, zeta, gain):
+    """H(f) (F,) of a path with one resonance (hz [Hz], zeta, gain: its static gain
+    relative to the direct path's 1), traceable: `MeasurementChain.path_response`."""
+    one = jnp.ones(1)
+    p = ChainParams(freq_hz=hz * one, zeta=zeta * one, gain=gain * one, direct_gain=jnp.asarray(1.0),
+                    snr_db=jnp.asarray(jnp.nan))
+    return _PATH.path_response(freq_hz, p)
 
 
 class Objective(eqx.Module):
     """Targets + parameter transforms: pure functions of the unconstrained vector u and
-    the basis statistics (G, P). A pytree: new targets of the same layout reuse the
+    the basis statistics (`Spectra`). A pytree: new targets of the same layout reuse the
     compiled loss."""
 
     log_rms: jnp.ndarray                  # (N_rms,) present targets, flattened (point, channel)
@@ -82,29 +98,34 @@ class Objective(eqx.Module):
         """(C,) additive RMS floor per channel [g]."""
         return jnp.stack([jnp.asarray(v.get(f"noise_{ch}", FIXED_VALUES["noise"])) for ch in self.channels])
 
-    def predictions(self, u, G, P):
-        """log RMS (P, C) and log order amplitudes (P, C, O) of the points."""
-        return self.predictions_x(self.params.to_x(u), G, P)
+    def path(self, v: dict, freq_hz):
+        """(C, F) transmission path per channel, or None (H = 1) when "path" is not free."""
+        if f"path_hz_{self.channels[0]}" not in v:
+            return None
+        return jnp.stack([path_response(freq_hz, v[f"path_hz_{ch}"], v[f"path_zeta_{ch}"], v[f"path_gain_{ch}"])
+                          for ch in self.channels])
 
-    def predictions_x(self, x, G, P):
+    def predictions(self, u, st: Spectra):
+        """log RMS (P, C) and log order amplitudes (P, C, O) of the points."""
+        return self.predictions_x(self.params.to_x(u), st)
+
+    def predictions_x(self, x, st: Spectra):
         """`predictions` of the parameter values x (order `params.names`) themselves."""
         v = {n: x[i] for i, n in enumerate(self.params.names)}
         c, g = self.coefficients(v)
-        si = jnp.asarray(self.point_speed)
-        pw = jnp.einsum("pa,pdcab,pb->pdc", c, G[si], c).mean(axis=1)
-        log_rms = 0.5 * jnp.log(g[None] ** 2 * pw + self.noise(v)[None] ** 2)
-        amp2 = jnp.abs(jnp.einsum("pa,pdcaO->pdcO", c.astype(jnp.complex128), P[si])) ** 2
-        log_amp = 0.5 * jnp.log(amp2.mean(axis=1) + 1e-300) + jnp.log(g)[None, :, None]
+        pw, amp = st.moments(c, jnp.asarray(self.point_speed), self.path(v, st.freq_hz))
+        log_rms = 0.5 * jnp.log(g[None] ** 2 * pw.mean(axis=1) + self.noise(v)[None] ** 2)
+        log_amp = 0.5 * jnp.log((jnp.abs(amp) ** 2).mean(axis=1) + 1e-300) + jnp.log(g)[None, :, None]
         return log_rms, log_amp
 
-    def residuals(self, u, G, P):
+    def residuals(self, u, st: Spectra):
         """Residuals: log-RMS ones (model - measured), then the weighted order ones."""
-        return self.residuals_x(self.params.to_x(u), G, P)
+        return self.residuals_x(self.params.to_x(u), st)
 
-    def residuals_x(self, x, G, P):
+    def residuals_x(self, x, st: Spectra):
         """`residuals` of the parameter values x themselves (smooth where x sits on a bound,
         where the sigmoid-log map of u is singular)."""
-        lr, la = self.predictions_x(x, G, P)
+        lr, la = self.predictions_x(x, st)
         r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
         if not self.amp_index:
             return r
@@ -113,12 +134,12 @@ class Objective(eqx.Module):
         ra = la.reshape(-1)[jnp.asarray(self.amp_index)] - self.log_amp
         return jnp.concatenate([r, w * ra])
 
-    def loss(self, u, G, P):
-        r = self.residuals(u, G, P)
+    def loss(self, u, st: Spectra):
+        r = self.residuals(u, st)
         return jnp.sum(r ** 2) / self.n_rms
 
 
 @eqx.filter_jit
-def objective_value_and_grad(objective: Objective, u, G, P):
-    """(loss, (dloss/du, dloss/dG, dloss/dP)) for fixed basis statistics (no solves)."""
-    return jax.value_and_grad(objective.loss, argnums=(0, 1, 2))(u, G, P)
+def objective_value_and_grad(objective: Objective, u, st: Spectra):
+    """(loss, (dloss/du, dloss/dst)) for fixed basis statistics (no solves)."""
+    return jax.value_and_grad(objective.loss, argnums=(0, 1))(u, st)

@@ -5,8 +5,10 @@ Simulator: the fit's preset with its geometry overrides, numerics and damping fr
 "absolute" for fits older than the `damping_frame` key), phase "nominal" as in the fit,
 `with_damping` of the fitted ratios, the fitted error scales on the fit's tolerances.
 
-Signals: channel c = gain_c x (the simulated acceleration [g] of the fitted model, phase
-"nominal" as in the fit) + a noise floor. The fit's model of the floor is
+Signals: channel c = gain_c x H_c(the simulated acceleration [g] of the fitted model, phase
+"nominal" as in the fit) + a noise floor, H_c the fitted transmission path of the channel
+(one resonance, `gearjax.chain.MeasurementChain` with periodic=True: the record filtered
+circularly, as the fit's spectra; none when the fit has no "path"). The fit's model of the floor is
 measured^2 = (gain simulated)^2 + noise^2 (an RMS only: its spectrum is not fitted), so
 it is represented as white Gaussian noise in the fit's band (all frequencies above DC
 when it has none), drawn from the seed (`gearjax.random.draw_keys(seed, i)` folded with
@@ -20,6 +22,7 @@ of the fit's loss (draws power-averaged), not `SimResult.rms()` (an amplitude av
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from typing import Optional, Union
@@ -69,8 +72,8 @@ def _positive_map(name: str, d, lo_open: bool) -> dict:
 
 class CalibratedModel:
     """The model of a fit (module doc). Attributes: fit (the dict), preset, gains,
-    noise_g {channel: value}, torque_nm_per_label, damping, damping_frame, spec (the
-    fitted `ProfileErrorSpec`), band_hz; `simulator` (built on first use): the fit's
+    noise_g {channel: value}, paths {channel: MeasurementChain}, torque_nm_per_label,
+    damping, damping_frame, spec (the fitted `ProfileErrorSpec`), band_hz; `simulator` (built on first use): the fit's
     `Simulator` (the preset's train in the fit's damping frame) with the fitted damping
     (`sim.with_damping`)."""
 
@@ -102,6 +105,22 @@ class CalibratedModel:
                                             DAMPING_FRAMES)
         band = fit.get("band_hz")
         self.band_hz = None if band is None else tuple(float(b) for b in band)
+        self.paths = self._paths(fit.get("path") or {})
+
+    def _paths(self, path: dict) -> dict:
+        """channel -> `MeasurementChain` of the fitted path (validated by the chain)."""
+        from ..chain import MeasurementChain, Resonance
+
+        if not isinstance(path, dict):
+            raise ValueError(f"fit: path must be a mapping of channel -> resonance, got {path!r}")
+        out = {}
+        for ch, r in path.items():
+            if ch not in self.gains:
+                raise ValueError(f"fit: path[{ch!r}] names no channel of the fit (channels: {', '.join(self.gains)})")
+            if not isinstance(r, dict) or set(r) != {"freq_hz", "zeta", "gain"}:
+                raise ValueError(f"fit: path[{ch!r}] must have the keys freq_hz, zeta and gain, got {r!r}")
+            out[ch] = MeasurementChain(resonances=(Resonance(**r),), direct_gain=1.0, periodic=True)
+        return out
 
     @functools.cached_property
     def simulator(self):
@@ -134,6 +153,7 @@ class CalibratedModel:
         channels = self._calibrated(res.channels, seed)
         fs = res.fs_hz
         meta = {**res.meta, "preset": self.preset, "calibrated": True, "gain": self.gains, "noise_g": self.noise_g,
+                "path": {ch: dataclasses.asdict(c.resonances[0]) for ch, c in self.paths.items()},
                 "damping": self.damping.tolist(), "damping_frame": self.damping_frame,
                 "error_scales": {t: getattr(self.spec, f"scale_{t}") for t in ERROR_TERMS}, "band_hz": self.band_hz,
                 "predicted_rms_g": {ch: math.sqrt(float(np.mean(band_power(y, fs, self.band_hz))))
@@ -146,6 +166,8 @@ class CalibratedModel:
         sim = self.simulator
         out = {}
         for i, (ch, y) in enumerate(channels.items()):
+            if ch in self.paths:
+                y = np.asarray(self.paths[ch].filter(y, sim.fs_hz))
             y = self.gains[ch] * y
             if self.noise_g[ch] > 0:
                 keys = stage_keys(draw_keys(seed, np.arange(y.shape[0])), len(sim.train.stages) + i)

@@ -80,15 +80,15 @@ def run_joint(prob: CalibrationProblem, u, history: list):
 
 
 @eqx.filter_jit
-def _inner(objective: Objective, u_full, G, P, free_idx: tuple, iters: int = 100):
-    """optax.lbfgs on the entries free_idx of u for fixed basis statistics (no solves):
-    (u_opt, loss, dloss/dG, dloss/dP, dloss/du) at the optimum."""
+def _inner(objective: Objective, u_full, st, free_idx: tuple, iters: int = 100):
+    """optax.lbfgs on the entries free_idx of u for fixed basis statistics st (no solves):
+    (u_opt, loss, dloss/dst, dloss/du) at the optimum."""
     import optax
 
     if free_idx:
         fi = jnp.asarray(free_idx)
         opt = optax.lbfgs()
-        f = lambda w: objective.loss(u_full.at[fi].set(w), G, P)
+        f = lambda w: objective.loss(u_full.at[fi].set(w), st)
         vg = optax.value_and_grad_from_state(f)
 
         def step(carry, _):
@@ -99,8 +99,8 @@ def _inner(objective: Objective, u_full, G, P, free_idx: tuple, iters: int = 100
 
         (w, _), _ = jax.lax.scan(step, (u_full[fi], opt.init(u_full[fi])), None, length=iters)
         u_full = u_full.at[fi].set(w)
-    val, (gu, gG, gP) = objective_value_and_grad(objective, u_full, G, P)
-    return u_full, val, gG, gP, gu
+    val, (gu, gst) = objective_value_and_grad(objective, u_full, st)
+    return u_full, val, gst, gu
 
 
 class _Profiled:
@@ -117,9 +117,8 @@ class _Profiled:
         key = tuple(np.round(np.asarray(ud), 12))
         if key not in self.seen:
             u = self.u.at[self.di].set(ud)
-            G, P = self.prob.gram(u)
-            uf, val, gG, gP, gu = _inner(self.prob.objective, u, G, P, self.others)
-            gd = (self.prob.gram_vjp(uf, (gG, gP)) + gu)[self.di]
+            uf, val, gst, gu = _inner(self.prob.objective, u, self.prob.gram(u), self.others)
+            gd = (self.prob.gram_vjp(uf, gst) + gu)[self.di]
             self.u = uf
             self.seen[key] = (float(val), gd, uf)
         return self.seen[key]

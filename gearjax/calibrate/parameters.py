@@ -9,7 +9,13 @@ Groups (names as given to ``free=``):
 - ``gain``: a sensor / transmission-path gain per channel (``gain_<channel>``);
 - ``torque``: the brake torque [N m] of each load label (``torque_<label>``);
 - ``noise``: an additive RMS floor per channel [g] (``noise_<channel>``):
-  measured^2 = (gain simulated)^2 + noise^2.
+  measured^2 = (gain simulated)^2 + noise^2;
+- ``path``: one resonance of the transmission path per channel (the housing mode that
+  carries the bearing vibration to the sensor), ``path_hz_<channel>`` [Hz],
+  ``path_zeta_<channel>`` and ``path_gain_<channel>`` (its static gain relative to the
+  direct path): H_c(f) = 1 + g w_c^2 / (w_c^2 - w^2 + 2 i zeta w_c w), w = 2 pi f, the
+  parametric path of `gearjax.chain.MeasurementChain` (Ewins, Modal Testing, Sec. 2.3),
+  applied to the record before the gain; no path (H = 1) when it is not free.
 
 Every parameter is positive and bounded: p = exp(log lo + (log hi - log lo) sigmoid(u))
 with u unconstrained (Nocedal & Wright, Numerical Optimization, 2nd ed., Sec. 17.5 on
@@ -25,23 +31,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["FREE_GROUPS", "DEFAULT_BOUNDS", "ERROR_TERMS", "FIXED_VALUES", "Parameters", "group_of",
+__all__ = ["FREE_GROUPS", "PATH_GROUPS", "DEFAULT_BOUNDS", "ERROR_TERMS", "FIXED_VALUES", "Parameters", "group_of",
            "expand_free", "check_free", "zeta_per_mode"]
 
-FREE_GROUPS = ("damping", "error_scale", "f_Ha", "f_f", "random", "gain", "torque", "noise")
+FREE_GROUPS = ("damping", "error_scale", "f_Ha", "f_f", "random", "gain", "torque", "noise", "path")
+# The parameter groups of the free group "path" (bounds and starts are given per group or name).
+PATH_GROUPS = ("path_hz", "path_zeta", "path_gain")
 DEFAULT_BOUNDS = {"damping": (0.002, 0.5), "error_scale": (0.01, 100.0), "f_Ha": (0.01, 100.0),
                   "f_f": (0.01, 100.0), "random": (0.01, 100.0), "gain": (1e-3, 1e3), "torque": (0.01, 1e4),
-                  "noise": (1e-4, 10.0)}
+                  "noise": (1e-4, 10.0), "path_hz": (10.0, 1e5), "path_zeta": (0.005, 1.0),
+                  "path_gain": (1e-3, 1e3)}
 ERROR_TERMS = ("f_Ha", "f_f", "random")
 # Values of the groups that are not free (torques: from the table or `torques`).
 FIXED_VALUES = {"damping": 0.05, "error_scale": 1.0, "f_Ha": 1.0, "f_f": 1.0, "random": 1.0, "gain": 1.0,
                 "noise": 0.0}
-_DEFAULT_START = {"damping": 0.05, "noise": 0.05, "torque": 10.0}
+_DEFAULT_START = {"damping": 0.05, "noise": 0.05, "torque": 10.0, "path_hz": 1000.0, "path_zeta": 0.05,
+                  "path_gain": 1.0}
 
 
 def group_of(name: str) -> str:
-    """The group of a parameter name ("gain_input" -> "gain")."""
-    for g in FREE_GROUPS:
+    """The group of a parameter name ("gain_input" -> "gain", "path_hz_input" -> "path_hz")."""
+    for g in PATH_GROUPS + FREE_GROUPS:
         if name == g or name.startswith(g + "_"):
             return g
     return name
@@ -64,7 +74,8 @@ def expand_free(free, channels, labels, damping_groups: int) -> tuple:
     """Parameter names of the free groups, in order."""
     per = {"damping": ["damping"] if damping_groups == 1 else [f"damping_{i}" for i in range(damping_groups)],
            "gain": [f"gain_{c}" for c in channels], "noise": [f"noise_{c}" for c in channels],
-           "torque": [f"torque_{lab}" for lab in labels]}
+           "torque": [f"torque_{lab}" for lab in labels],
+           "path": [f"{g}_{c}" for c in channels for g in PATH_GROUPS]}
     return tuple(n for g in check_free(free) for n in per.get(g, [g]))
 
 
@@ -97,7 +108,9 @@ class Parameters:
         defaults: damping 0.05, noise 0.05 g, torque from default_start or 10 N m, 1)."""
         start, bounds, default_start = dict(start or {}), dict(bounds or {}), dict(default_start or {})
         for k in list(start) + list(bounds):
-            if k not in names and k not in FREE_GROUPS:
+            if k == "path":
+                raise ValueError("start/bounds: give path_hz, path_zeta and path_gain (the groups of path), not path")
+            if k not in names and k not in FREE_GROUPS + PATH_GROUPS:
                 raise ValueError(f"start/bounds: {k!r} is not a free parameter; free: {', '.join(names)}")
         lo, hi, x0 = [], [], []
         for n in names:

@@ -2,7 +2,7 @@
 
 The loss of the unconstrained vector u (order `problem.names`) runs the basis solves for
 the damping part of u (`Basis.stats`) and evaluates the `Objective`; `value_and_grad`
-chains the objective's gradient w.r.t. (u, G, P) with the VJP of the basis statistics
+chains the objective's gradient w.r.t. (u, spectra) with the VJP of the basis statistics
 (reverse mode through the solves). The jitted functions take the problem's pytrees as
 arguments, so problems of the same structure (another table of the same layout,
 `with_measured`, the CLI) reuse the compiled code.
@@ -161,12 +161,12 @@ class CalibrationProblem:
 
     # ------------------------------------------------------------ evaluations (counted)
     def gram(self, u):
-        """Basis statistics (G, P) for the damping part of u (runs the basis solves)."""
+        """Basis statistics (`Spectra`) for the damping part of u (runs the basis solves)."""
         self.n_solves += self.basis.solves
         return basis_stats(self.basis, self.params.damping(jnp.asarray(u)))
 
     def gram_vjp(self, u, cotangent):
-        """d <cotangent, (G, P)> / du (nonzero in the damping entries only)."""
+        """d <cotangent, spectra> / du (nonzero in the damping entries only)."""
         self.n_solves += 2 * self.basis.solves
         d, back = jax.vjp(self.params.damping, jnp.asarray(u))
         return back(basis_stats_vjp(self.basis, d, cotangent))[0]
@@ -174,15 +174,14 @@ class CalibrationProblem:
     def loss(self, u):
         """Loss of u (runs the basis solves)."""
         u = jnp.asarray(u)
-        return self.objective.loss(u, *self.gram(u))
+        return self.objective.loss(u, self.gram(u))
 
     def value_and_grad(self, u):
         """Loss and d loss / du: through the basis statistics by their VJP."""
         u = jnp.asarray(u)
-        G, P = self.gram(u)
-        val, (gu, gG, gP) = objective_value_and_grad(self.objective, u, G, P)
-        return val, gu + self.gram_vjp(u, (gG, gP))
+        val, (gu, gst) = objective_value_and_grad(self.objective, u, self.gram(u))
+        return val, gu + self.gram_vjp(u, gst)
 
     def residuals(self, u):
         u = jnp.asarray(u)
-        return self.objective.residuals(u, *self.gram(u))
+        return self.objective.residuals(u, self.gram(u))

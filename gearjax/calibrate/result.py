@@ -6,7 +6,8 @@ seed, band_hz, orders, free, method; the model: damping_frame ("elastic" or "abs
 fits without the key were made before it existed, with "absolute" damping: the only
 frame then, `LEGACY_DAMPING_FRAME`), damping (a number, or one per group with
 damping_groups), error_scales {f_Ha, f_f, random}, gain / noise_g {channel: value},
-torque_nm_per_label {label: N m}; the fit: values, std_errors, loss, loss_history,
+torque_nm_per_label {label: N m}, path {channel: {freq_hz, zeta, gain}} (the fitted
+transmission-path resonance per channel; {} without one); the fit: values, std_errors, loss, loss_history,
 iterations, converged, n_solves, wall_s, hessian_condition, metrics and points (one per
 (speed, load label, channel): measured_rms_g, fitted_rms_g, log_residual).
 """
@@ -68,8 +69,7 @@ def load_fit(fit: Union[str, Path, dict]) -> dict:
 def fit_points(prob, u, loads) -> pd.DataFrame:
     """One row per present target: speed_rps, load_label, load_nm, channel, measured and
     fitted RMS [g] and the log residual. loads: (P,) brake torque per point [N m]."""
-    G, P = prob.gram(u)
-    lr = np.asarray(prob.objective.predictions(u, G, P)[0])
+    lr = np.asarray(prob.objective.predictions(u, prob.gram(u))[0])
     t = prob.targets
     rows = []
     for i, pt in t.points.iterrows():
@@ -137,6 +137,8 @@ class CalibrationResult:
             "gain": {c: v.get(f"gain_{c}", FIXED_VALUES["gain"]) for c in chans},
             "noise_g": {c: v.get(f"noise_{c}", FIXED_VALUES["noise"]) for c in chans},
             "torque_nm_per_label": self._torques(),
+            "path": {c: {"freq_hz": v[f"path_hz_{c}"], "zeta": v[f"path_zeta_{c}"], "gain": v[f"path_gain_{c}"]}
+                     for c in chans if f"path_hz_{c}" in v},
             "values": v, "std_errors": self.std_errors,
             "loss": self.loss, "loss_history": self.loss_history, "iterations": self.iterations,
             "converged": self.converged, "n_solves": self.n_solves, "wall_s": self.wall_s,

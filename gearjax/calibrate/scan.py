@@ -48,9 +48,9 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None):
     for g, sim in zip(grid, sims):
         t0 = time.perf_counter()
         p = problem.with_geometry(g, template, sim)
-        G, P = p.gram(u)
-        uf, val, *_ = _inner(p.objective, u, G, P, others)
-        r = np.asarray(p.objective.residuals(uf, G, P))
+        st = p.gram(u)
+        uf, val, *_ = _inner(p.objective, u, st, others)
+        r = np.asarray(p.objective.residuals(uf, st))
         n = p.objective.n_rms
         values = {k: float(v) for k, v in p.params.values(uf).items()}
         rows.append({**g, "loss": float(val), "rms_loss": float(np.sum(r[:n] ** 2) / n), **values,

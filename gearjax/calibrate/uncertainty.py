@@ -39,9 +39,9 @@ def _jacobian(prob: CalibrationProblem, u) -> tuple:
     """(J, residuals) at u."""
     par, obj = prob.params, prob.objective
     lx = jnp.log(par.to_x(u))
-    G, P = prob.gram(u)
-    J = np.array(jax.jacfwd(lambda l: obj.residuals_x(jnp.exp(l), G, P))(lx))
-    r0 = np.asarray(obj.residuals(u, G, P))
+    st = prob.gram(u)
+    J = np.array(jax.jacfwd(lambda l: obj.residuals_x(jnp.exp(l), st))(lx))
+    r0 = np.asarray(obj.residuals(u, st))
     for i in par.index("damping"):
         # central differences, one-sided where a step would leave the bounds (a fit on its bound)
         lo, hi = math.log(par.lo[i]), math.log(par.hi[i])
@@ -49,7 +49,7 @@ def _jacobian(prob: CalibrationProblem, u) -> tuple:
         cols = {}
         for d in steps:
             up = par.to_u(jnp.exp(lx.at[i].add(d)))
-            cols[d] = np.asarray(obj.residuals(up, *prob.gram(up)))
+            cols[d] = np.asarray(obj.residuals(up, prob.gram(up)))
         if len(cols) == 2:
             J[:, i] = (cols[_LOG_STEP] - cols[-_LOG_STEP]) / (2 * _LOG_STEP)
         else:
