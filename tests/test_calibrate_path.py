@@ -1,0 +1,132 @@
+"""Calibration through a transmission path (free group "path"): the spectra's powers and
+order amplitudes equal those of the filtered record, AD = FD in the path's parameters,
+recovery of a synthetic path, and the calibrated model applying it."""
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
+import pytest
+
+import gearjax  # noqa: F401
+from gearjax.calibrate import CalibrationConfig, CalibrationProblem, calibrate, calibrated_model
+from gearjax.calibrate.basis import Spectra, line_spectra, order_projections, power_weights
+from gearjax.calibrate.loss import path_response
+from gearjax.chain import MeasurementChain, Resonance
+
+SPEEDS, LOADS, CH = (20.0, 30.0, 40.0), (5.0, 20.0), ("vertical", "horizontal")
+ORDERS = (17.0, 34.0)
+BASE = dict(preset="bgu_spur_17_38", channels=CH, fs_hz=20_000.0, duration_s=0.02, settle_s=0.02, draws=2,
+            progress=False, orders=ORDERS, order_weight=0.5)
+# one resonance per channel, near the spur pair's mesh harmonics (340-1360 Hz)
+TRUTH = {"error_scale": 1.3, "gain_vertical": 2.0, "gain_horizontal": 0.7, "path_hz_vertical": 900.0,
+         "path_zeta_vertical": 0.08, "path_gain_vertical": 3.0, "path_hz_horizontal": 1400.0,
+         "path_zeta_horizontal": 0.05, "path_gain_horizontal": 0.5}
+
+
+def _table():
+    return pd.DataFrame([dict(speed_rps=s, load_nm=L, channel=c, rms_g=1.0, **{f"amp_o{k:g}": 1.0 for k in ORDERS})
+                         for s in SPEEDS for L in LOADS for c in CH])
+
+
+@pytest.mark.parametrize("n", [400, 401])
+def test_spectra_moments_equal_the_filtered_record(n):
+    """Power and Hann order amplitudes from the spectra through H equal those of the record
+    filtered by the chain (periodic) in the time domain, for even and odd lengths."""
+    fs, speeds = 20_000.0, (20.0, 35.0)
+    rng = np.random.default_rng(1)
+    y = rng.standard_normal((2, 1, 3, 2, n))                        # (S, D, nb, C, T)
+    lp, lm = line_spectra(order_projections(speeds, ORDERS, n, fs))
+    f = np.fft.rfftfreq(n, 1 / fs)
+    st = Spectra(X=jnp.fft.rfft(jnp.asarray(y), axis=-1), weights=jnp.asarray(power_weights(n, fs)),
+                 lines_pos=jnp.asarray(lp), lines_neg=jnp.asarray(lm), freq_hz=jnp.asarray(f), n_samples=n)
+    res = [(1200.0, 0.04, 2.5), (3000.0, 0.2, 0.3)]
+    H = jnp.stack([path_response(jnp.asarray(f), *r) for r in res])
+    c = jnp.asarray([[0.2, 1.0, -0.5], [1.0, 0.0, 2.0]])            # (P, nb), one point per speed
+    power, amp = st.moments(c, jnp.asarray([0, 1]), H)
+    E = order_projections(speeds, ORDERS, n, fs)                    # (S, n, O)
+    for p in range(2):
+        for ch, r in enumerate(res):
+            x = np.einsum("a,at->t", np.asarray(c[p]), y[p, 0, :, ch])
+            xf = np.asarray(MeasurementChain(resonances=(Resonance(*r),), direct_gain=1.0, periodic=True).filter(x, fs))
+            assert float(power[p, 0, ch]) == pytest.approx(np.var(xf), rel=1e-9)
+            np.testing.assert_allclose(np.asarray(amp[p, 0, ch]), xf @ E[p], rtol=1e-9)
+    # without a path the moments are those of the record itself
+    power1, amp1 = st.moments(c, jnp.asarray([0, 1]))
+    x = np.einsum("a,at->t", np.asarray(c[1]), y[1, 0, :, 0])
+    assert float(power1[1, 0, 0]) == pytest.approx(np.var(x), rel=1e-9)
+    np.testing.assert_allclose(np.asarray(amp1[1, 0, 0]), x @ E[1], rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    """(problem with the path free, measured table made by the model at TRUTH, damping 0.05)."""
+    cfg = CalibrationConfig(**BASE, free=("error_scale", "gain", "path"), method="profile",
+                            start={"error_scale": 1.0, "gain": 1.0, "path_hz": 1100.0, "path_zeta": 0.06,
+                                   "path_gain": 1.5},
+                            bounds={"path_hz": (300.0, 3000.0), "path_zeta": (0.01, 0.3), "path_gain": (0.05, 20.0)})
+    prob = CalibrationProblem(_table(), cfg)
+    x = np.array([TRUTH[n] for n in prob.names])
+    st = prob.gram(prob.to_u(x))
+    lr, la = (np.asarray(a) for a in prob.objective.predictions(prob.to_u(x), st))
+    rows = []
+    for i, p in prob.points.iterrows():
+        for c, ch in enumerate(CH):
+            rows.append(dict(speed_rps=p.speed_rps, load_nm=float(p.load_label[:-2]), channel=ch,
+                             rms_g=math.exp(lr[i, c]), **{f"amp_o{k:g}": math.exp(la[i, c, o])
+                                                          for o, k in enumerate(ORDERS)}))
+    meas = pd.DataFrame(rows)
+    return prob.with_measured(meas), meas
+
+
+def test_path_gradients_match_finite_differences(synthetic):
+    """AD of the loss (RMS and order terms) in every parameter, the path's included, equals
+    Richardson-extrapolated central differences to 1e-4."""
+    prob, _ = synthetic
+    u = jnp.asarray(prob.u0)
+    _, g = prob.value_and_grad(u)
+    h = 1e-2
+    for i, name in enumerate(prob.names):
+        d = lambda hh: (float(prob.loss(u.at[i].add(hh))) - float(prob.loss(u.at[i].add(-hh)))) / (2 * hh)
+        fd = (4 * d(h / 2) - d(h)) / 3
+        assert abs(float(g[i]) - fd) <= 1e-4 * abs(fd), (name, float(g[i]), fd)
+
+
+def test_synthetic_path_recovery(synthetic, tmp_path):
+    """RMS and order amplitudes made with a known path per channel: the fit recovers the
+    path, gains and error scale (to 1e-3), and the calibrated model, which applies the path
+    to its simulated signals with the chain, reproduces the fitted RMS (to 1e-6)."""
+    prob, meas = synthetic
+    res = calibrate(meas, problem=prob)
+    assert res.loss < 1e-10
+    for n in prob.names:
+        assert res.values[n] == pytest.approx(TRUTH[n], rel=1e-3), n
+    fit = res.to_dict()
+    assert fit["path"]["vertical"] == {"freq_hz": pytest.approx(900.0, rel=1e-3),
+                                       "zeta": pytest.approx(0.08, rel=1e-3), "gain": pytest.approx(3.0, rel=1e-3)}
+    model = calibrated_model(res.save(tmp_path / "fit.json"))
+    assert model.paths["horizontal"].resonances[0].freq_hz == pytest.approx(1400.0, rel=1e-3)
+    pred = model.predict_rms(30.0, load_nm=20.0, draws=2, seed=0)
+    stored = res.residuals.set_index(["speed_rps", "load_nm", "channel"])["fitted_rms_g"]
+    for ch in CH:
+        assert pred[ch] == pytest.approx(stored[(30.0, 20.0, ch)], rel=1e-6), ch
+    # the same fit without its path predicts otherwise (the path is applied, not ignored)
+    bare = calibrated_model({**fit, "path": {}}).predict_rms(30.0, load_nm=20.0, draws=2, seed=0)
+    assert abs(bare["vertical"] / pred["vertical"] - 1) > 0.05
+
+
+def test_path_bad_input():
+    with pytest.raises(ValueError, match="give path_hz, path_zeta and path_gain"):
+        CalibrationProblem(_table(), CalibrationConfig(**BASE, free=("gain", "path"), bounds={"path": (1, 2)}))
+    with pytest.raises(ValueError, match=r"start of path_hz_vertical = 50 is outside its bounds \(300, 3000\)"):
+        CalibrationProblem(_table(), CalibrationConfig(**BASE, free=("gain", "path"), start={"path_hz": 50.0},
+                                                       bounds={"path_hz": (300.0, 3000.0)}))
+    fit = {"preset": "bgu_spur_17_38", "fs_hz": 20_000.0, "duration_s": 0.02, "gain": {"vertical": 1.0},
+           "damping": 0.05, "error_scales": {"f_Ha": 1.0, "f_f": 1.0, "random": 1.0}}
+    with pytest.raises(ValueError, match="path\\['horizontal'\\] names no channel"):
+        calibrated_model({**fit, "path": {"horizontal": {"freq_hz": 900.0, "zeta": 0.05, "gain": 1.0}}})
+    with pytest.raises(ValueError, match="must have the keys freq_hz, zeta and gain"):
+        calibrated_model({**fit, "path": {"vertical": {"freq_hz": 900.0}}})
+    with pytest.raises(ValueError, match="zeta"):
+        calibrated_model({**fit, "path": {"vertical": {"freq_hz": 900.0, "zeta": -0.1, "gain": 1.0}}})
