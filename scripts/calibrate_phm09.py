@@ -27,6 +27,14 @@ Bounds (each a physical range, not a fitting convenience):
   retaining plate below the housing's resonances (no more than an order of magnitude);
 - noise floors 0.001-0.3 g per channel: background (motor, bearings, electronics) below
   the quietest measured RMS (0.34 g);
+- transmission path (free group "path", one resonance per channel: the housing mode that
+  carries the bearing vibration to the accelerometer; `--no-path` fits without it):
+  frequency 200 Hz - 10 kHz (the casing and cover modes of a small gearbox housing; the
+  accelerometer's own mounted resonance lies above the 20 kHz model band), damping ratio
+  0.01-0.3 (bolted cast housings 0.01-0.05, more where joints and several close modes
+  act as one), static gain of the resonance 0.01-10 relative to the direct path; each
+  fit starts the frequencies from every pair of PATH_STARTS_HZ (a multi-start of the
+  inner minimisation, no solves: the frequency is multimodal);
 - torque: the heavy label ("Low": slower, louder) is HELD at T_HEAVY = 100 N m at the
   output (an assumption: the challenge publishes no torque; 20 N m at the input, 3.8 kW at
   30 Hz). The model is linear in (load, error scale), and the damping frame "elastic" has
@@ -43,6 +51,7 @@ ratios and leave-one-speed-out).
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import time
 from pathlib import Path
@@ -63,27 +72,46 @@ ORDERS = (7.0, 8.0, 9.0, 15.0, 16.0, 17.0)
 MODULES_MM = (1.75, 2.0, 2.5, 3.0)
 HELIX_DEG = (10.0, 15.0, 20.0, 25.0, 30.0)
 BOUNDS = {"damping": (0.01, 0.1), "error_scale": (0.33, 2.0), "f_Ha": (0.33, 2.0), "f_f": (0.33, 2.0),
-          "random": (0.33, 2.0), "gain": (0.1, 10.0), "noise": (1e-3, 0.3), "torque": (0.5, T_HEAVY)}
+          "random": (0.33, 2.0), "gain": (0.1, 10.0), "noise": (1e-3, 0.3), "torque": (0.5, T_HEAVY),
+          "path_hz": (200.0, 10_000.0), "path_zeta": (0.01, 0.3), "path_gain": (0.01, 10.0)}
+PATH_STARTS_HZ = (400.0, 900.0, 2000.0, 4500.0)
+CHANNELS = ("input", "output")
 
 
 def config(a) -> CalibrationConfig:
     errors = ("f_Ha", "f_f", "random") if a.split_terms else ("error_scale",)
+    path = () if a.no_path else ("path",)
     return CalibrationConfig(
-        preset="phm09_helical", free=("damping",) + errors + ("gain", "torque", "noise"),
-        channels=("input", "output"), grade=7, source="bgu", fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle,
+        preset="phm09_helical", free=("damping",) + errors + ("gain", "torque", "noise") + path,
+        channels=CHANNELS, grade=7, source="bgu", fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle,
         oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: 0.15 * T_HEAVY},
-        hold_torques=(HEAVY,), bounds=BOUNDS, start={"damping": 0.05, "gain": 1.0, "noise": 0.05},
+        hold_torques=(HEAVY,), bounds=BOUNDS,
+        start={"damping": 0.05, "gain": 1.0, "noise": 0.05, "path_hz": 900.0, "path_zeta": 0.05, "path_gain": 1.0},
         orders=a.orders, order_weight=a.order_weight, damping_groups=a.damping_groups, method="profile",
         max_iter=a.max_iter, progress=False)
 
 
+def path_starts(cfg: CalibrationConfig, pairs: bool) -> list:
+    """Starts of the path's resonance frequencies (none without a path): each of
+    PATH_STARTS_HZ on both channels, or (pairs) every pair of them."""
+    if "path" not in cfg.free:
+        return [{}]
+    combos = itertools.product(PATH_STARTS_HZ, repeat=2) if pairs else ((f, f) for f in PATH_STARTS_HZ)
+    return [{f"path_hz_{c}": f for c, f in zip(CHANNELS, pair)} for pair in combos]
+
+
 def fit(df: pd.DataFrame, cfg: CalibrationConfig, grid: list, log=print):
-    """Geometry scan at the start damping, then the damping-profiled fit at the best geometry."""
+    """Geometry scan at the start damping (the path's frequencies started from each of
+    PATH_STARTS_HZ), every pair of starts at the best geometry, then the damping-profiled
+    fit from there."""
     prob = CalibrationProblem(df, cfg)
-    scan, best, _ = scan_geometry(prob, grid)
+    scan, best, u = scan_geometry(prob, grid, starts=path_starts(cfg, pairs=False))
     geom = {k: float(scan.loc[scan["loss"].idxmin(), k]) for k in grid[0]}
     log(f"  scan: best {geom}, loss {scan['loss'].min():.4f} (worst {scan['loss'].max():.4f})")
-    res = calibrate(None, problem=best)
+    if "path" in cfg.free:
+        again, best, u = scan_geometry(prob, [geom], starts=path_starts(cfg, pairs=True))
+        log(f"  path starts in pairs at {geom}: loss {again['loss'].iloc[0]:.4f}")
+    res = calibrate(None, problem=best, u0=u)
     return res, scan, geom, best
 
 
@@ -151,6 +179,7 @@ def main(argv=None):
     ap.add_argument("--face-widths", default="", help="face-width grid [mm] (empty: the preset's 20 mm)")
     ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--no-loso", action="store_true")
+    ap.add_argument("--no-path", action="store_true", help="no transmission-path resonance (the fit before it)")
     a = ap.parse_args(argv)
     a.orders = _floats(a.orders)
     w = _floats(a.order_weight)
@@ -168,7 +197,8 @@ def main(argv=None):
     print(f"fit: loss {res.loss:.4g}, {res.iterations} outer iterations, {res.n_solves} solves, {t_fit:.1f} s")
     for n in res.names:
         print(f"  {n:14s} {res.values[n]:.4g} +- {res.std_errors[n]:.2g}")
-    print(f"  geometry {geom}; Gauss-Newton condition (log-parameters) {res.hessian_condition:.3g}")
+    print(f"  geometry {geom}; Gauss-Newton condition (log-parameters, those not on a bound) "
+          f"{res.hessian_condition:.3g}; on a bound: {', '.join(res.on_bound) or 'none'}")
     pts = res.residuals
     print(pts.to_string(index=False))
     ratios = load_ratios(pts)
@@ -198,7 +228,7 @@ def main(argv=None):
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))
             for lab in (HEAVY, LIGHT):
                 p = model.predict_rms(float(s_out), load_label=lab, draws=a.draws, seed=0)
-                for ch in ("input", "output"):
+                for ch in CHANNELS:
                     m = te[(lab, ch)]
                     loso.append({"left_out_speed_hz": float(s_out), "load_label": lab, "channel": ch,
                                  "geometry": g2, "measured_rms_g": m, "predicted_rms_g": p[ch],

@@ -1,6 +1,7 @@
 """Calibration through a transmission path (free group "path"): the spectra's powers and
 order amplitudes equal those of the filtered record, AD = FD in the path's parameters,
 recovery of a synthetic path, and the calibrated model applying it."""
+import dataclasses
 import math
 
 import jax
@@ -13,6 +14,8 @@ import gearjax  # noqa: F401
 from gearjax.calibrate import CalibrationConfig, CalibrationProblem, calibrate, calibrated_model
 from gearjax.calibrate.basis import Spectra, line_spectra, order_projections, power_weights
 from gearjax.calibrate.loss import path_response
+from gearjax.calibrate.scan import scan_geometry
+from gearjax.calibrate.uncertainty import gauss_newton
 from gearjax.chain import MeasurementChain, Resonance
 
 SPEEDS, LOADS, CH = (20.0, 30.0, 40.0), (5.0, 20.0), ("vertical", "horizontal")
@@ -116,7 +119,32 @@ def test_synthetic_path_recovery(synthetic, tmp_path):
     assert abs(bare["vertical"] / pred["vertical"] - 1) > 0.05
 
 
-def test_path_bad_input():
+def test_parameter_on_its_bound_is_held_in_the_uncertainty(synthetic):
+    """A parameter on a bound is listed in on_bound with no standard error; the others keep
+    finite ones (before, one vanishing column made every one NaN). At TRUTH, the vertical
+    path gain on its upper bound 3.0, measured RMS perturbed by +-2 %."""
+    prob, meas = synthetic
+    noisy = meas.assign(rms_g=meas["rms_g"] * np.exp(0.02 * np.cos(np.arange(len(meas)))))
+    cfg = dataclasses.replace(prob.config, bounds={**prob.config.bounds, "path_gain": (0.05, 3.0)})
+    p2 = CalibrationProblem(noisy, cfg)
+    x = np.array([TRUTH[n] * (1 - 1e-6 if n == "path_gain_vertical" else 1) for n in p2.names])
+    gn = gauss_newton(p2, p2.to_u(x))
+    assert gn.on_bound == ("path_gain_vertical",)
+    assert math.isnan(gn.std_errors["path_gain_vertical"])
+    others = [n for n in p2.names if n != "path_gain_vertical"]
+    assert all(math.isfinite(gn.std_errors[n]) and gn.std_errors[n] > 0 for n in others)
+    k = p2.names.index("path_gain_vertical")
+    assert np.all(gn.covariance[k] == 0) and np.isfinite(gn.condition)
+
+
+def test_path_bad_input(synthetic):
+    prob, meas = synthetic
+    with pytest.raises(ValueError, match=r"u0 has shape \(2,\), expected \(9,\)"):
+        calibrate(meas, problem=prob, u0=np.zeros(2))
+    with pytest.raises(ValueError, match=r"starts: path_hz_vertical = 5000 is outside its bounds \(300, 3000\)"):
+        scan_geometry(prob, [{"module_mm": 3.0}], starts=[{"path_hz_vertical": 5000.0}])
+    with pytest.raises(ValueError, match="starts: 'path_hz' is not a free parameter"):
+        scan_geometry(prob, [{"module_mm": 3.0}], starts=[{"path_hz": 500.0}])
     with pytest.raises(ValueError, match="give path_hz, path_zeta and path_gain"):
         CalibrationProblem(_table(), CalibrationConfig(**BASE, free=("gain", "path"), bounds={"path": (1, 2)}))
     with pytest.raises(ValueError, match=r"start of path_hz_vertical = 50 is outside its bounds \(300, 3000\)"):

@@ -120,26 +120,49 @@ class Basis(eqx.Module):
         s, d, nb, _ = self.shape
         return s * d * nb
 
+    def spectra(self, damping):
+        """(S, D, nb, C, F) rFFT of the basis responses for the damping group values (k,) (pure)."""
+        return _spectra(self.sim, self.excitations, self.speed, self.load, damping, self.shape, self.n_modes)
+
+    def wrap(self, X) -> Spectra:
+        """The `Spectra` of spectra X of this basis."""
+        return Spectra(X=X, weights=self.weights, lines_pos=self.lines_pos, lines_neg=self.lines_neg,
+                       freq_hz=self.freq_hz, n_samples=self.sim.n_out)
+
     def stats(self, damping) -> Spectra:
         """The `Spectra` of the basis for the damping group values (k,) (pure)."""
-        sim = self.sim.with_damping(zeta_per_mode(damping, self.n_modes))
-        y = jax.vmap(lambda s, l, e: sim(s, l, e))(self.speed, self.load, self.excitations)
-        S, D, nb, C = self.shape
-        X = jnp.fft.rfft(y.reshape(S, D, nb, C, -1), axis=-1)
-        return Spectra(X=X, weights=self.weights, lines_pos=self.lines_pos, lines_neg=self.lines_neg,
-                       freq_hz=self.freq_hz, n_samples=y.shape[-1])
+        return self.wrap(self.spectra(damping))
+
+
+def _spectra(sim, excitations, speed, load, damping, shape, n_modes):
+    sim = sim.with_damping(zeta_per_mode(damping, n_modes))
+    y = jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)
+    return jnp.fft.rfft(y.reshape(*shape, -1), axis=-1)
+
+
+# The jitted solves take only what the solves need: problems that differ in their orders,
+# band or targets share one compiled program.
+@eqx.filter_jit
+def _spectra_jit(sim, excitations, speed, load, damping, shape, n_modes):
+    return _spectra(sim, excitations, speed, load, damping, shape, n_modes)
 
 
 @eqx.filter_jit
-def basis_stats(basis: Basis, damping):
-    """Jitted `Basis.stats`."""
-    return basis.stats(damping)
+def _spectra_vjp(sim, excitations, speed, load, damping, shape, n_modes, cotangent):
+    f = lambda d: _spectra(sim, excitations, speed, load, d, shape, n_modes)  # noqa: E731
+    return jax.vjp(f, damping)[1](cotangent)[0]
 
 
-@eqx.filter_jit
+def basis_stats(basis: Basis, damping) -> Spectra:
+    """`Basis.stats`, the solves jitted."""
+    return basis.wrap(_spectra_jit(basis.sim, basis.excitations, basis.speed, basis.load, damping, basis.shape,
+                                   basis.n_modes))
+
+
 def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
     """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values."""
-    return jax.vjp(basis.stats, damping)[1](cotangent)[0]
+    return _spectra_vjp(basis.sim, basis.excitations, basis.speed, basis.load, damping, basis.shape, basis.n_modes,
+                        cotangent.X)
 
 
 def _unit_scales(split_terms: bool) -> tuple:

@@ -17,16 +17,20 @@ __all__ = ["calibrate"]
 
 
 def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
-              problem: Optional[CalibrationProblem] = None) -> CalibrationResult:
+              problem: Optional[CalibrationProblem] = None, u0=None) -> CalibrationResult:
     """Fit the free parameters of `config` to the measured table (path or DataFrame), or
-    of a prepared `problem` (its config and targets; `measured` is then not read)."""
+    of a prepared `problem` (its config and targets; `measured` is then not read); u0:
+    the unconstrained start (order `problem.names`; default the config's start), e.g. the
+    best point of `scan_geometry`."""
     t0 = time.perf_counter()
     prob = problem if problem is not None else CalibrationProblem(measured, config)
     cfg = prob.config
     prob.n_solves = 0
     history: list = []
     run = run_profile if cfg.method == "profile" else run_joint
-    u, it, conv = run(prob, jnp.asarray(prob.u0), history)
+    if u0 is not None and np.shape(u0) != (len(prob.names),):
+        raise ValueError(f"u0 has shape {np.shape(u0)}, expected ({len(prob.names)},) (one per free parameter)")
+    u, it, conv = run(prob, jnp.asarray(prob.u0 if u0 is None else u0, jnp.float64), history)
     gn = gauss_newton(prob, u)
     x = np.asarray(prob.to_x(u))
     c, _ = prob.objective.coefficients(prob.params.values(u))
@@ -38,4 +42,4 @@ def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
                              wall_s=time.perf_counter() - t0, iterations=it, converged=conv,
                              hessian_condition=gn.condition, gn_hessian_log=gn.hessian_log,
                              covariance=gn.covariance, config=cfg, metrics=fit_metrics(points, len(prob.names)),
-                             damping_frame=prob.damping_frame)
+                             damping_frame=prob.damping_frame, on_bound=list(gn.on_bound))

@@ -8,7 +8,9 @@ frame then, `LEGACY_DAMPING_FRAME`), damping (a number, or one per group with
 damping_groups), error_scales {f_Ha, f_f, random}, gain / noise_g {channel: value},
 torque_nm_per_label {label: N m}, path {channel: {freq_hz, zeta, gain}} (the fitted
 transmission-path resonance per channel; {} without one); the fit: values, std_errors, loss, loss_history,
-iterations, converged, n_solves, wall_s, hessian_condition, metrics and points (one per
+iterations, converged, n_solves, wall_s, hessian_condition (of the parameters not on a
+bound), on_bound (the parameters that ended on a bound: held, no standard error), metrics
+and points (one per
 (speed, load label, channel): measured_rms_g, fitted_rms_g, log_residual).
 """
 from __future__ import annotations
@@ -110,6 +112,7 @@ class CalibrationResult:
     config: CalibrationConfig
     metrics: dict
     damping_frame: Optional[str] = None       # the frame used (None: the config's, else the preset's)
+    on_bound: list = dataclasses.field(default_factory=list)   # parameters that ended on a bound (held)
 
     def _torques(self) -> dict:
         tq = {}
@@ -139,7 +142,7 @@ class CalibrationResult:
             "torque_nm_per_label": self._torques(),
             "path": {c: {"freq_hz": v[f"path_hz_{c}"], "zeta": v[f"path_zeta_{c}"], "gain": v[f"path_gain_{c}"]}
                      for c in chans if f"path_hz_{c}" in v},
-            "values": v, "std_errors": self.std_errors,
+            "values": v, "std_errors": self.std_errors, "on_bound": self.on_bound,
             "loss": self.loss, "loss_history": self.loss_history, "iterations": self.iterations,
             "converged": self.converged, "n_solves": self.n_solves, "wall_s": self.wall_s,
             "hessian_condition": self.hessian_condition, "metrics": self.metrics,

@@ -33,13 +33,27 @@ def geometry_grid(**axes) -> list:
     return [dict(zip(names, (float(v) for v in vals))) for vals in itertools.product(*(axes[n] for n in names))]
 
 
-def scan_geometry(problem: CalibrationProblem, grid: list, u=None):
+def scan_geometry(problem: CalibrationProblem, grid: list, u=None, starts=None):
     """(table, best problem, best u): the loss at each geometry of `grid` (dicts of
     overrides), minimised over the parameters other than damping from u (default the
-    problem's start) with the damping entries of u held. The table has a row per grid
-    point: the geometry, loss, the RMS part of the loss, the profiled parameter values
-    and wall_s."""
+    problem's start) with the damping entries of u held. starts: dicts of parameter
+    values (name -> value) that replace those of u, one inner minimisation from each, the
+    best kept (a multi-start for a multimodal parameter such as a path's resonance
+    frequency; they cost no solves). The table has a row per grid point: the geometry,
+    loss, the RMS part of the loss, the profiled parameter values and wall_s."""
     u = jnp.asarray(problem.u0 if u is None else u)
+    x = np.asarray(problem.to_x(u))
+    us = []
+    for s in starts or [{}]:
+        bad = sorted(set(s) - set(problem.names))
+        if bad:
+            raise ValueError(f"starts: {bad[0]!r} is not a free parameter; free: {', '.join(problem.names)}")
+        for n, v in s.items():
+            i = problem.names.index(n)
+            if not problem.params.lo[i] < v < problem.params.hi[i]:
+                raise ValueError(f"starts: {n} = {v:g} is outside its bounds ({problem.params.lo[i]:g}, "
+                                 f"{problem.params.hi[i]:g})")
+        us.append(problem.to_u(np.array([s.get(n, x[i]) for i, n in enumerate(problem.names)])))
     sims = [problem.simulator_for(g) for g in grid]
     template = common_template(problem.basis.sim, sims)
     damping = problem.params.index("damping")
@@ -49,7 +63,7 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None):
         t0 = time.perf_counter()
         p = problem.with_geometry(g, template, sim)
         st = p.gram(u)
-        uf, val, *_ = _inner(p.objective, u, st, others)
+        uf, val = min((_inner(p.objective, us_, st, others)[:2] for us_ in us), key=lambda t: float(t[1]))
         r = np.asarray(p.objective.residuals(uf, st))
         n = p.objective.n_rms
         values = {k: float(v) for k, v in p.params.values(uf).items()}

@@ -3,10 +3,15 @@
 
 J = d residuals / d log-parameters: automatic differentiation (forward mode) for all
 parameters but damping, whose columns are central differences through the basis (the
-checkpointed integration loop is differentiable in reverse mode only). The covariance is
-s^2 (J^T J)^-1 in log-parameters with s^2 = SSR / (N - p) (none when N <= p or J^T J is
-singular), mapped to the parameters by the delta method; the condition number of J^T J
-in log-parameters is scale free: > 1e8 flags a combination the data do not determine.
+checkpointed integration loop is differentiable in reverse mode only). A parameter that
+ends on one of its bounds (within 1e-3 of its log-range) is an active constraint: it is
+held there, and the covariance is that of the others (Seber & Wild Sec. 12.1; its own
+standard error is undefined, NaN, and it is listed in `on_bound`). The covariance is
+s^2 (J_f^T J_f)^-1 in log-parameters, J_f the columns of the interior parameters, with
+s^2 = SSR / (N - p_f) (none when N <= p_f or J_f^T J_f is singular), mapped to the
+parameters by the delta method; the condition number of J_f^T J_f in log-parameters is
+scale free: > 1e8 flags a combination the data do not determine. `hessian_log` is the
+J^T J of all parameters (its eigenvectors: the combinations the data determine).
 """
 from __future__ import annotations
 
@@ -20,19 +25,21 @@ import numpy as np
 
 from .problem import CalibrationProblem
 
-__all__ = ["GaussNewton", "gauss_newton"]
+__all__ = ["GaussNewton", "gauss_newton", "on_bounds"]
 
 _LOG_STEP = 1e-3        # central-difference step in log-damping
+_ON_BOUND = 1e-3        # a parameter this close to a bound (fraction of its log-range) is on it
 
 
 @dataclasses.dataclass(frozen=True)
 class GaussNewton:
     jacobian: np.ndarray              # (N, p) d residuals / d log-parameters
     hessian_log: np.ndarray           # (p, p) J^T J
-    condition: float
-    covariance: Optional[np.ndarray]  # (p, p) of the parameters, or None
+    condition: float                  # of J_f^T J_f (the interior parameters)
+    covariance: Optional[np.ndarray]  # (p, p) of the parameters (zero rows / columns on bounds), or None
     std_errors: dict
     residuals: np.ndarray             # (N,)
+    on_bound: tuple = ()              # names of the parameters on a bound (held)
 
 
 def _jacobian(prob: CalibrationProblem, u) -> tuple:
@@ -58,20 +65,32 @@ def _jacobian(prob: CalibrationProblem, u) -> tuple:
     return J, r0
 
 
+def on_bounds(params, x) -> np.ndarray:
+    """(p,) True where x sits on a bound of `params` (within _ON_BOUND of its log-range)."""
+    lo, hi = np.log(np.asarray(params.lo)), np.log(np.asarray(params.hi))
+    frac = (np.log(np.asarray(x, float)) - lo) / (hi - lo)
+    return (frac < _ON_BOUND) | (frac > 1 - _ON_BOUND)
+
+
 def gauss_newton(prob: CalibrationProblem, u) -> GaussNewton:
-    """Jacobian, J^T J, its condition, the covariance and standard errors at u."""
+    """Jacobian, J^T J, the condition, the covariance and standard errors at u (module doc)."""
     names = prob.names
     x = np.asarray(prob.to_x(u))
     J, r = _jacobian(prob, u)
     H = J.T @ J
+    bound = on_bounds(prob.params, x)
+    held = tuple(n for n, b in zip(names, bound) if b)
     nan = {n: float("nan") for n in names}
-    if not np.all(np.isfinite(H)):
-        return GaussNewton(J, H, float("inf"), None, nan, r)
-    ev = np.linalg.eigvalsh(H)
+    f = np.flatnonzero(~bound)
+    Hf = H[np.ix_(f, f)]
+    if not np.all(np.isfinite(H)) or f.size == 0:
+        return GaussNewton(J, H, float("inf"), None, nan, r, held)
+    ev = np.linalg.eigvalsh(Hf)
     cond = float(ev[-1] / max(ev[0], 1e-300))
-    N, p = J.shape
-    if N <= p or ev[0] <= 1e-14 * ev[-1]:
-        return GaussNewton(J, H, cond, None, nan, r)
-    cov_log = float(r @ r) / (N - p) * np.linalg.inv(H)
-    se = {n: float(x[i] * math.sqrt(cov_log[i, i])) for i, n in enumerate(names)}
-    return GaussNewton(J, H, cond, cov_log * np.outer(x, x), se, r)
+    N = J.shape[0]
+    if N <= f.size or ev[0] <= 1e-14 * ev[-1]:
+        return GaussNewton(J, H, cond, None, nan, r, held)
+    cov_log = np.zeros_like(H)
+    cov_log[np.ix_(f, f)] = float(r @ r) / (N - f.size) * np.linalg.inv(Hf)
+    se = {n: float(x[i] * math.sqrt(cov_log[i, i])) if not bound[i] else float("nan") for i, n in enumerate(names)}
+    return GaussNewton(J, H, cond, cov_log * np.outer(x, x), se, r, held)
