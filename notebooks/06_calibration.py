@@ -82,7 +82,17 @@ T_HEAVY = 100.0
 torques = {"Low": T_HEAVY, "High": 0.15 * T_HEAVY}          # High: the start of its fit
 ORDERS = (7.0, 8.0, 9.0, 15.0, 16.0, 17.0)
 BOUNDS = {"damping": (0.01, 0.1), "error_scale": (0.33, 2.0), "gain": (0.1, 10.0), "noise": (1e-3, 0.3),
-          "torque": (0.5, T_HEAVY)}
+          "torque": (0.5, T_HEAVY), "path_hz": (200.0, 10_000.0), "path_zeta": (0.01, 0.3), "path_gain": (0.01, 10.0)}
+
+# %% [markdown]
+# ## The transmission path
+#
+# The model's channels are wheel-centre accelerations; the accelerometers sit on the
+# housing. Free group `path`: one resonance per channel (the housing mode that carries the
+# vibration to the sensor), H_c(f) = 1 + g w_c^2 / (w_c^2 - w^2 + 2 i zeta w_c w), applied
+# to the record before the gain (`gearjax.chain.MeasurementChain`'s parametric path). It
+# costs no solves: the basis statistics are spectra, and the path only re-weights them. Its
+# frequency is multimodal, so the scan starts it from several values (`starts=`).
 
 # %% [markdown]
 # ## 3. Geometry by a profile scan
@@ -95,19 +105,23 @@ BOUNDS = {"damping": (0.01, 0.1), "error_scale": (0.33, 2.0), "gain": (0.1, 10.0
 # (gains, error scale, torque, noise floors) at fixed damping: a profile likelihood.
 
 # %%
-cfg = CalibrationConfig(preset="phm09_helical", free=("damping", "error_scale", "gain", "torque", "noise"),
+cfg = CalibrationConfig(preset="phm09_helical", free=("damping", "error_scale", "gain", "torque", "noise", "path"),
                         channels=("input", "output"), grade=7, source="bgu", fs_hz=40_000.0,
                         duration_s=0.02 if FAST else 0.1, settle_s=0.02 if FAST else 0.04,
                         oversample=1 if FAST else 2, draws=1 if FAST else 2, seed=0, torques=torques,
-                        hold_torques=("Low",), bounds=BOUNDS, start={"damping": 0.05, "gain": 1.0, "noise": 0.05},
-                        orders=ORDERS, order_weight=0.1, method="profile", max_iter=1 if FAST else 15,
+                        hold_torques=("Low",), bounds=BOUNDS,
+                        start={"damping": 0.05, "gain": 1.0, "noise": 0.05, "path_hz": 900.0, "path_zeta": 0.05,
+                               "path_gain": 1.0},
+                        orders=ORDERS, order_weight=(0.0, 0.0, 0.0, 0.03, 0.03, 0.03), method="profile",
+                        max_iter=1 if FAST else 15,
                         progress=False)
 df_fit = df[df.nominal_speed_hz.isin([30, 50])] if FAST else df      # fast: two of the three speeds
 grid = (geometry_grid(module_mm=(2.0, 2.5), helix_angle_deg=(20.0,)) if FAST else
         geometry_grid(module_mm=(1.75, 2.0, 2.5, 3.0), helix_angle_deg=(10.0, 15.0, 20.0, 25.0, 30.0)))
 t1 = time.perf_counter()
 prob = CalibrationProblem(df_fit, cfg)
-scan, best, _ = scan_geometry(prob, grid)
+starts = [{"path_hz_input": f, "path_hz_output": f} for f in ((900.0,) if FAST else (400.0, 900.0, 2000.0, 4500.0))]
+scan, best, u_best = scan_geometry(prob, grid, starts=starts)
 print(f"geometry scan: {len(grid)} points, {time.perf_counter() - t1:.1f} s")
 print(scan[["module_mm", "helix_angle_deg", "loss", "rms_loss"]].to_string(index=False))
 assert np.all(np.isfinite(scan["loss"])) and best.config.geometry == grid[int(scan["loss"].idxmin())]
@@ -124,7 +138,7 @@ assert np.all(np.isfinite(scan["loss"])) and best.config.geometry == grid[int(sc
 
 # %%
 t1 = time.perf_counter()
-res = calibrate(None, problem=best)
+res = calibrate(None, problem=best, u0=u_best)
 print(f"calibration: {time.perf_counter() - t1:.1f} s, {res.iterations} iterations, {res.n_solves} solves, "
       f"loss {res.loss:.4g}, converged {res.converged}")
 for n in res.names:
@@ -148,8 +162,8 @@ plt.show()
 
 # %%
 fit = json.loads((DATA / "phm09_fit.json").read_text())
-print({k: fit[k] for k in ("geometry", "damping", "error_scales", "gain", "noise_g", "torque_nm_per_label", "loss",
-                           "iterations", "converged")})
+print({k: fit.get(k) for k in ("geometry", "damping", "error_scales", "gain", "noise_g", "torque_nm_per_label",
+                               "path", "on_bound", "loss", "iterations", "converged")})
 points = pd.DataFrame(fit["points"])
 points["rel_error"] = points.fitted_rms_g / points.measured_rms_g - 1
 print(points[["speed_rps", "load_label", "channel", "measured_rms_g", "fitted_rms_g", "rel_error"]]

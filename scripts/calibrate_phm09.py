@@ -104,14 +104,19 @@ def fit(df: pd.DataFrame, cfg: CalibrationConfig, grid: list, log=print):
     """Geometry scan at the start damping (the path's frequencies started from each of
     PATH_STARTS_HZ), every pair of starts at the best geometry, then the damping-profiled
     fit from there."""
+    t0 = time.perf_counter()
     prob = CalibrationProblem(df, cfg)
     scan, best, u = scan_geometry(prob, grid, starts=path_starts(cfg, pairs=False))
     geom = {k: float(scan.loc[scan["loss"].idxmin(), k]) for k in grid[0]}
-    log(f"  scan: best {geom}, loss {scan['loss'].min():.4f} (worst {scan['loss'].max():.4f})")
+    log(f"  scan: best {geom}, loss {scan['loss'].min():.4f} (worst {scan['loss'].max():.4f}), "
+        f"{time.perf_counter() - t0:.1f} s")
     if "path" in cfg.free:
+        t1 = time.perf_counter()
         again, best, u = scan_geometry(prob, [geom], starts=path_starts(cfg, pairs=True))
-        log(f"  path starts in pairs at {geom}: loss {again['loss'].iloc[0]:.4f}")
+        log(f"  path starts in pairs at {geom}: loss {again['loss'].iloc[0]:.4f}, {time.perf_counter() - t1:.1f} s")
+    t1 = time.perf_counter()
     res = calibrate(None, problem=best, u0=u)
+    log(f"  damping-profiled fit: {res.iterations} iterations, {res.n_solves} solves, {time.perf_counter() - t1:.1f} s")
     return res, scan, geom, best
 
 

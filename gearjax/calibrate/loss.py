@@ -5,9 +5,10 @@ of the basis (`gearjax.calibrate.basis`), the transmission path H_c (free group 
 one resonance per channel, `gearjax.chain.MeasurementChain`'s parametric path; else
 H = 1), the gains g_c and the noise floors n_c: RMS^2 = g_c^2 mean_draws(P_H(c_p)) + n_c^2
 (draws power-averaged; P_H the band power of the combination through H) and order
-amplitude A = g_c sqrt(mean_draws |A_H(c_p)|^2) (`Spectra.moments`). The loss is the mean squared log-RMS residual over
-(point, channel) plus the mean over order targets of `order_weight` (per order) times
-the squared log-amplitude residual (scaled to the same count).
+amplitude A = g_c sqrt(mean_draws |A_H(c_p)|^2) (`Spectra.moments`). The loss is the
+mean squared log-RMS residual over (point, channel) plus the mean over order targets of
+`order_weight` (per order) times the squared log-amplitude residual (scaled to the same
+count).
 """
 from __future__ import annotations
 

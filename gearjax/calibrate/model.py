@@ -5,12 +5,12 @@ Simulator: the fit's preset with its geometry overrides, numerics and damping fr
 "absolute" for fits older than the `damping_frame` key), phase "nominal" as in the fit,
 `with_damping` of the fitted ratios, the fitted error scales on the fit's tolerances.
 
-Signals: channel c = gain_c x H_c(the simulated acceleration [g] of the fitted model, phase
-"nominal" as in the fit) + a noise floor, H_c the fitted transmission path of the channel
-(one resonance, `gearjax.chain.MeasurementChain` with periodic=True: the record filtered
-circularly, as the fit's spectra; none when the fit has no "path"). The fit's model of the floor is
-measured^2 = (gain simulated)^2 + noise^2 (an RMS only: its spectrum is not fitted), so
-it is represented as white Gaussian noise in the fit's band (all frequencies above DC
+Signals: channel c = gain_c x H_c(the simulated acceleration [g] of the fitted model,
+phase "nominal" as in the fit) + a noise floor, H_c the fitted transmission path of the
+channel (one resonance, `gearjax.chain.MeasurementChain` with periodic=True: the record
+filtered circularly, as the fit's spectra; none when the fit has no "path"). The fit's
+model of the floor is measured^2 = (gain simulated)^2 + noise^2 (an RMS only: its
+spectrum is not fitted), so it is represented as white Gaussian noise in the fit's band (all frequencies above DC
 when it has none), drawn from the seed (`gearjax.random.draw_keys(seed, i)` folded with
 n_stages + channel index, i.e. the streams after the stages' profile-error streams),
 made orthogonal to the gear signal of its draw and scaled to a band RMS of exactly
@@ -73,9 +73,9 @@ def _positive_map(name: str, d, lo_open: bool) -> dict:
 class CalibratedModel:
     """The model of a fit (module doc). Attributes: fit (the dict), preset, gains,
     noise_g {channel: value}, paths {channel: MeasurementChain}, torque_nm_per_label,
-    damping, damping_frame, spec (the fitted `ProfileErrorSpec`), band_hz; `simulator` (built on first use): the fit's
-    `Simulator` (the preset's train in the fit's damping frame) with the fitted damping
-    (`sim.with_damping`)."""
+    damping, damping_frame, spec (the fitted `ProfileErrorSpec`), band_hz; `simulator`
+    (built on first use): the fit's `Simulator` (the preset's train in the fit's damping
+    frame) with the fitted damping (`sim.with_damping`)."""
 
     def __init__(self, fit: dict, preset: Optional[str] = None):
         from ..mesh.deviations import ProfileErrorSpec
