@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .loss import Objective, objective_value_and_grad
+from .parameters import ON_BOUND
 from .problem import CalibrationProblem
 
 __all__ = ["run_joint", "run_profile"]
@@ -161,4 +162,19 @@ def run_profile(prob: CalibrationProblem, u, history: list):
             if (0 <= rel < cfg.tol * 1e3 and it > 1) or float(jnp.max(jnp.abs(g))) < 1e-7 or (v2 >= val and t < 0.01):
                 conv = True
                 break
+            if _held_by_bounds(prob, ud, g):
+                conv = True
+                break
     return uf, it, conv
+
+
+def _held_by_bounds(prob: CalibrationProblem, ud, g) -> bool:
+    """Every damping entry (unconstrained ud, profiled gradient g) on a bound, the gradient
+    pushing it outwards (a larger u towards the upper bound lowers the loss, or the reverse)."""
+    par = prob.params
+    i = list(par.index("damping"))
+    x = np.asarray(par.to_x(jnp.asarray(prob.u0).at[jnp.asarray(i)].set(ud)))[i]
+    lo, hi = np.log(np.asarray(par.lo)[i]), np.log(np.asarray(par.hi)[i])
+    frac = (np.log(x) - lo) / (hi - lo)
+    g = np.asarray(g)
+    return bool(np.all(((frac > 1 - ON_BOUND) & (g < 0)) | ((frac < ON_BOUND) & (g > 0))))

@@ -45,6 +45,9 @@ ERROR_TERMS = ("f_Ha", "f_f", "random")
 # Values of the groups that are not free (torques: from the table or `torques`).
 FIXED_VALUES = {"damping": 0.05, "error_scale": 1.0, "f_Ha": 1.0, "f_f": 1.0, "random": 1.0, "gain": 1.0,
                 "noise": 0.0}
+# A parameter this close to a bound (fraction of its log-range) is on it: held in the
+# uncertainty, and the end of the damping search (`optimise.run_profile`).
+ON_BOUND = 1e-3
 _DEFAULT_START = {"damping": 0.05, "noise": 0.05, "torque": 10.0, "path_hz": 1000.0, "path_zeta": 0.05,
                   "path_gain": 1.0}
 
@@ -140,6 +143,12 @@ class Parameters:
     @property
     def u0(self):
         return self.to_u(jnp.asarray(self.x0))
+
+    def on_bounds(self, x, tol: float = ON_BOUND) -> np.ndarray:
+        """(p,) True where the values x sit on a bound (within tol of the log-range)."""
+        lo, hi = np.log(np.asarray(self.lo)), np.log(np.asarray(self.hi))
+        frac = (np.log(np.asarray(x, float)) - lo) / (hi - lo)
+        return (frac < tol) | (frac > 1 - tol)
 
     def index(self, group: str) -> tuple:
         """Indices of the parameters of a group."""

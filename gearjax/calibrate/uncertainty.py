@@ -4,7 +4,7 @@
 J = d residuals / d log-parameters: automatic differentiation (forward mode) for all
 parameters but damping, whose columns are central differences through the basis (the
 checkpointed integration loop is differentiable in reverse mode only). A parameter that
-ends on one of its bounds (within 1e-3 of its log-range) is an active constraint: it is
+ends on one of its bounds (within `ON_BOUND` = 1e-3 of its log-range) is an active constraint: it is
 held there, and the covariance is that of the others (Seber & Wild Sec. 12.1; its own
 standard error is undefined, NaN, and it is listed in `on_bound`). The covariance is
 s^2 (J_f^T J_f)^-1 in log-parameters, J_f the columns of the interior parameters, with
@@ -25,10 +25,9 @@ import numpy as np
 
 from .problem import CalibrationProblem
 
-__all__ = ["GaussNewton", "gauss_newton", "on_bounds"]
+__all__ = ["GaussNewton", "gauss_newton"]
 
 _LOG_STEP = 1e-3        # central-difference step in log-damping
-_ON_BOUND = 1e-3        # a parameter this close to a bound (fraction of its log-range) is on it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,20 +64,13 @@ def _jacobian(prob: CalibrationProblem, u) -> tuple:
     return J, r0
 
 
-def on_bounds(params, x) -> np.ndarray:
-    """(p,) True where x sits on a bound of `params` (within _ON_BOUND of its log-range)."""
-    lo, hi = np.log(np.asarray(params.lo)), np.log(np.asarray(params.hi))
-    frac = (np.log(np.asarray(x, float)) - lo) / (hi - lo)
-    return (frac < _ON_BOUND) | (frac > 1 - _ON_BOUND)
-
-
 def gauss_newton(prob: CalibrationProblem, u) -> GaussNewton:
     """Jacobian, J^T J, the condition, the covariance and standard errors at u (module doc)."""
     names = prob.names
     x = np.asarray(prob.to_x(u))
     J, r = _jacobian(prob, u)
     H = J.T @ J
-    bound = on_bounds(prob.params, x)
+    bound = prob.params.on_bounds(x)
     held = tuple(n for n, b in zip(names, bound) if b)
     nan = {n: float("nan") for n in names}
     f = np.flatnonzero(~bound)
