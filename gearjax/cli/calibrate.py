@@ -68,7 +68,7 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
               preset: str = typer.Option("khk", "--preset", help="Train preset."),
               free: str = typer.Option("damping,error_scale,gain", "--free",
                                        help="Comma list of: damping, error_scale, f_Ha, f_f, random, gain, torque, "
-                                            "noise."),
+                                            "noise, path (a transmission-path resonance per channel)."),
               out: Path = typer.Option(..., "--out", help="Fit JSON (written atomically)."),
               plot: Optional[Path] = typer.Option(None, "--plot", help="PNG: measured vs fitted."),
               torque: Optional[List[str]] = typer.Option(None, "--torque", help="LABEL=NM per load label (repeat)."),
