@@ -209,8 +209,11 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # %% [markdown]
 # **Reading.** See docs/calibration.md ("PHM09 fit") for the numbers of the shipped fit
 # and what limits it. In short: with the damping acting on deformations only, the model
-# now sees the load (its heavy/light RMS ratios follow the measured ones); the gains
-# stay within an order of magnitude of 1; the error scale and damping are bounded by what
-# such a gearbox can be, and where the fit sits on a bound the data want a value outside
-# the physical range: a sign of what the model lacks (the housing path, the noise's
-# speed dependence), not a parameter to trust.
+# sees the load, and with one transmission-path resonance per channel (the housing between
+# the wheel centres and the accelerometers) the fitted RMS is within 4.8 % at every point
+# and the heavy/light RMS ratios within 6.5 % of the measured. The leave-one-speed-out
+# predictions of the light label are not that good (4 of 12 outside 15 %, worst -22 %): the
+# folds split the light-load level differently between load and profile errors. Where the
+# fit sits on a bound (damping, DIN grade, the input path's breadth) the data want a value
+# outside the physical range: a sign of what the model lacks (a housing with its own modes,
+# which would also carry the stage-2 mesh lines the model misses), not a value to trust.
