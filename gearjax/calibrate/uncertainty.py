@@ -4,9 +4,10 @@
 J = d residuals / d log-parameters: automatic differentiation (forward mode) for all
 parameters but damping, whose columns are central differences through the basis (the
 checkpointed integration loop is differentiable in reverse mode only). A parameter that
-ends on one of its bounds (within `ON_BOUND` = 1e-3 of its log-range) is an active constraint: it is
-held there, and the covariance is that of the others (Seber & Wild Sec. 12.1; its own
-standard error is undefined, NaN, and it is listed in `on_bound`). The covariance is
+ends on one of its bounds (within `ON_BOUND` = 1e-3 of its log-range) is an active
+constraint: it is held there, and the covariance is that of the others (the active-set
+view of bound-constrained least squares; its own standard error is undefined, NaN, and it
+is listed in `on_bound`). The covariance is
 s^2 (J_f^T J_f)^-1 in log-parameters, J_f the columns of the interior parameters, with
 s^2 = SSR / (N - p_f) (none when N <= p_f or J_f^T J_f is singular), mapped to the
 parameters by the delta method; the condition number of J_f^T J_f in log-parameters is
