@@ -89,14 +89,20 @@ class Spectra(eqx.Module):
                 H = H.at[:, -1].set(jnp.real(H[:, -1]))
             Y = Y * H[None, None]
         power = jnp.einsum("pdcf,f->pdc", jnp.abs(Y) ** 2, self.weights)
-        amp = (jnp.einsum("pdcf,pOf->pdcO", Y, self.lines_pos[speed_index])
-               + jnp.einsum("pdcf,pOf->pdcO", jnp.conj(Y), self.lines_neg[speed_index]))
-        return power, amp
+        return power, _line_amplitudes(Y, self.lines_pos[speed_index][:, None, None],
+                                       self.lines_neg[speed_index][:, None, None])
 
     def projections(self):
         """(S, D, C, nb, max(1, O)) complex order amplitudes of each basis response (H = 1)."""
-        return (jnp.einsum("sdacf,sOf->sdcaO", self.X, self.lines_pos)
-                + jnp.einsum("sdacf,sOf->sdcaO", jnp.conj(self.X), self.lines_neg))
+        Y = jnp.moveaxis(self.X, 2, 3)                                  # (S, D, C, nb, F)
+        return _line_amplitudes(Y, self.lines_pos[:, None, None, None], self.lines_neg[:, None, None, None])
+
+
+def _line_amplitudes(Y, lines_pos, lines_neg):
+    """(..., O) order amplitudes of spectra Y (..., F) on the rFFT bins (module doc);
+    lines (..., O, F), broadcast against Y's leading axes."""
+    return (jnp.einsum("...f,...Of->...O", Y, lines_pos)
+            + jnp.einsum("...f,...Of->...O", jnp.conj(Y), lines_neg))
 
 
 class Basis(eqx.Module):
@@ -142,9 +148,7 @@ def _spectra(sim, excitations, speed, load, damping, shape, n_modes):
 
 # The jitted solves take only what the solves need: problems that differ in their orders,
 # band or targets share one compiled program.
-@eqx.filter_jit
-def _spectra_jit(sim, excitations, speed, load, damping, shape, n_modes):
-    return _spectra(sim, excitations, speed, load, damping, shape, n_modes)
+_spectra_jit = eqx.filter_jit(_spectra)
 
 
 @eqx.filter_jit

@@ -10,8 +10,8 @@ phase "nominal" as in the fit) + a noise floor, H_c the fitted transmission path
 channel (one resonance, `gearjax.chain.MeasurementChain` with periodic=True: the record
 filtered circularly, as the fit's spectra; none when the fit has no "path"). The fit's
 model of the floor is measured^2 = (gain simulated)^2 + noise^2 (an RMS only: its
-spectrum is not fitted), so it is represented as white Gaussian noise in the fit's band (all frequencies above DC
-when it has none), drawn from the seed (`gearjax.random.draw_keys(seed, i)` folded with
+spectrum is not fitted), so it is represented as white Gaussian noise in the fit's band
+(all frequencies above DC when it has none), drawn from the seed (`gearjax.random.draw_keys(seed, i)` folded with
 n_stages + channel index, i.e. the streams after the stages' profile-error streams),
 made orthogonal to the gear signal of its draw and scaled to a band RMS of exactly
 noise_c. Every draw's band power is then gain_c^2 P_sim + noise_c^2, the fit's formula;

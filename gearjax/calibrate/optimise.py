@@ -19,7 +19,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .loss import Objective, objective_value_and_grad
-from .parameters import ON_BOUND
 from .problem import CalibrationProblem
 
 __all__ = ["run_joint", "run_profile"]
@@ -169,12 +168,12 @@ def run_profile(prob: CalibrationProblem, u, history: list):
 
 
 def _held_by_bounds(prob: CalibrationProblem, ud, g) -> bool:
-    """Every damping entry (unconstrained ud, profiled gradient g) on a bound, the gradient
-    pushing it outwards (a larger u towards the upper bound lowers the loss, or the reverse)."""
+    """Every damping entry (unconstrained ud, profiled gradient g) on a bound
+    (`Parameters.on_bounds`), the gradient pushing it outwards (u grows towards the upper
+    bound: g < 0 there, g > 0 at the lower one)."""
     par = prob.params
-    i = list(par.index("damping"))
-    x = np.asarray(par.to_x(jnp.asarray(prob.u0).at[jnp.asarray(i)].set(ud)))[i]
-    lo, hi = np.log(np.asarray(par.lo)[i]), np.log(np.asarray(par.hi)[i])
-    frac = (np.log(x) - lo) / (hi - lo)
-    g = np.asarray(g)
-    return bool(np.all(((frac > 1 - ON_BOUND) & (g < 0)) | ((frac < ON_BOUND) & (g > 0))))
+    i = jnp.asarray(par.index("damping"))
+    x = np.asarray(par.to_x(jnp.asarray(prob.u0).at[i].set(ud)))
+    upper = np.asarray(ud) > 0                                  # the sigmoid's upper half
+    outward = np.where(upper, np.asarray(g) < 0, np.asarray(g) > 0)
+    return bool(np.all(par.on_bounds(x)[np.asarray(i)] & outward))

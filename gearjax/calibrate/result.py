@@ -7,11 +7,11 @@ fits without the key were made before it existed, with "absolute" damping: the o
 frame then, `LEGACY_DAMPING_FRAME`), damping (a number, or one per group with
 damping_groups), error_scales {f_Ha, f_f, random}, gain / noise_g {channel: value},
 torque_nm_per_label {label: N m}, path {channel: {freq_hz, zeta, gain}} (the fitted
-transmission-path resonance per channel; {} without one); the fit: values, std_errors, loss, loss_history,
-iterations, converged, n_solves, wall_s, hessian_condition (of the parameters not on a
-bound), on_bound (the parameters that ended on a bound: held, no standard error), metrics
-and points (one per
-(speed, load label, channel): measured_rms_g, fitted_rms_g, log_residual).
+transmission-path resonance per channel; {} without one); the fit: values, std_errors,
+loss, loss_history, iterations, converged, n_solves, wall_s, hessian_condition (of the
+parameters not on a bound), on_bound (the parameters that ended on a bound: held, no
+standard error), metrics and points (one per (speed, load label, channel):
+measured_rms_g, fitted_rms_g, log_residual).
 """
 from __future__ import annotations
 
