@@ -130,6 +130,7 @@ API_CASES = [
     (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=0.1, channels=[]), "channels"),
     (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=0.1, channels=["vibe"]), "channels"),
     (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=0.1, phase="x"), "phase"),
+    (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=0.1, adjoint="forward"), "adjoint"),
     (lambda: Simulator(get_train("khk"), fs_hz=5e4, duration_s=1e-5), "duration_s"),
     (lambda: ProfileErrorSpec(grade=0, source="iso1328-2013"), "grade"),
     (lambda: ProfileErrorSpec(source="x"), "source"),

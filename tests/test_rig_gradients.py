@@ -1,8 +1,13 @@
 """Rig stiffnesses as traced parameters (issue 17 item 1, rig class): `with_rig_stiffness`
 equals a fresh assembly of the train with that rig, and the vibration's gradient with
 respect to the bearing and tilt stiffnesses and the shafts' radius through the assembly, the modes, the
-propagators and the ETDRK4 solve equals central finite differences to 1e-4."""
+propagators and the ETDRK4 solve equals central finite differences to 1e-4 (forward mode,
+`Simulator(adjoint=diffrax.ForwardMode())`: three parameters, and its compile is about a third
+cheaper than reverse mode's; reverse mode through the same solve is checked in test_dynamics and
+the calibration tests)."""
 import dataclasses
+
+import diffrax
 
 import jax
 import jax.numpy as jnp
@@ -50,7 +55,8 @@ def test_gradients_in_bearing_and_tilt_stiffness_match_finite_differences():
     unit of log k, and its gradient (AD -3.087e-4, FD -3.080e-4) sits at the solver's
     round-off floor (~3e-7 of the RMS), below what a 1e-4 comparison can resolve."""
     train = get_train("khk")
-    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal")
+    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal",
+                    adjoint=diffrax.ForwardMode())
     exc = sim.draw_excitations(draw_keys(3, np.arange(2)), ProfileErrorSpec(grade=7))
     kb0, kt0 = train.rig.bearing_stiffness_n_per_m, 3e6
 
@@ -64,9 +70,10 @@ def test_gradients_in_bearing_and_tilt_stiffness_match_finite_differences():
         y = jax.vmap(lambda e: s(40.0, 10.0, e))(exc)[:, 0]
         return jnp.mean(jnp.std(y, axis=-1))
 
-    vg = jax.jit(jax.value_and_grad(rms, argnums=(0, 1, 2)))
-    f = lambda *a: vg(*a)[0]      # noqa: E731
-    grads = vg(0.0, 0.0, 0.0)[1]
+    # one compiled program for the values and the three directional derivatives (FD needs the same rounding)
+    vg = jax.jit(lambda a: jax.vmap(lambda t: jax.jvp(lambda x: rms(*x), (a,), (t,)))(jnp.eye(3)))
+    f = lambda *a: vg(jnp.asarray(a, jnp.float64))[0][0]      # noqa: E731
+    grads = vg(jnp.zeros(3))[1]
     for i, g in enumerate(grads):
         fd = richardson(lambda d: f(*(d if j == i else 0.0 for j in range(3))), 2e-3)
         assert float(g) == pytest.approx(float(fd), rel=1e-4), i

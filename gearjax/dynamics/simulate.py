@@ -33,6 +33,7 @@ import math
 import typing
 from typing import Optional, Sequence
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -146,7 +147,10 @@ class Simulator(eqx.Module):
     the face centre, the load spread over the whole face as in the group's model) or
     "moving" (its axial position and the tilting stiffness follow the contact lines and
     any faulted slices at each phase: `gearjax.dynamics.assembly.assemble`; helical
-    tilt/axial response; this solver only, not `ModalSolver`).
+    tilt/axial response; this solver only, not `ModalSolver`). adjoint: how diffrax
+    differentiates the solve (default `diffrax.RecursiveCheckpointAdjoint()`: reverse mode,
+    `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`, cheaper
+    to compile for a few parameters).
 
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
@@ -171,11 +175,13 @@ class Simulator(eqx.Module):
     oversample: int = eqx.field(static=True, default=1)
     n_lead_fine: int = eqx.field(static=True, default=0)    # the integration grid (fs_hz * oversample)
     n_out_fine: int = eqx.field(static=True, default=0)
+    adjoint: Optional[diffrax.AbstractAdjoint] = eqx.field(static=True, default=None)
 
     def __init__(self, train: TrainConfig, fs_hz: float, duration_s: float, settle_s: Optional[float] = None,
                  max_step_us: float = 10.0, contact_loss: bool = False, channels: Optional[Sequence[str]] = None,
                  zeta=None, n_phase: int = 512, phase: str = "state", excitation_table: Optional[int] = None,
-                 faults=None, tach_pulses_per_rev: int = 1, oversample: int = 1, load_centre: str = "fixed"):
+                 faults=None, tach_pulses_per_rev: int = 1, oversample: int = 1, load_centre: str = "fixed",
+                 adjoint: Optional[diffrax.AbstractAdjoint] = None):
         if not isinstance(train, TrainConfig):
             raise ValueError(f"train must be a TrainConfig (e.g. gearjax.get_train('khk')), "
                              f"got {type(train).__name__}")
@@ -193,6 +199,9 @@ class Simulator(eqx.Module):
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
             check_zeta(zeta)
+        if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
+            raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
+                             f"{type(adjoint).__name__}")
         n_out = int(round(dur * fs))
         if n_out < 2:
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
@@ -236,6 +245,7 @@ class Simulator(eqx.Module):
         self.tach_pulses_per_rev = ppr
         self.oversample = q
         self.n_lead_fine, self.n_out_fine = fine_grid(n_lead, n_out, q)
+        self.adjoint = adjoint
 
     # ---------------------------------------------------------------- properties
     @property
@@ -325,7 +335,7 @@ class Simulator(eqx.Module):
         x0, v0 = static_equilibrium(model)
         q, fs_f = self.oversample, self.fs_hz * self.oversample
         t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead_fine / fs_f, fs_f, self.n_out_fine,
-                          self.steps, mats=self.mats)
+                          self.steps, mats=self.mats, adjoint=self.adjoint)
         n = system.n
         acc = jax.vmap(lambda tt, yy: model.rhs(tt, yy)[n:])(t, ys)
         lin = acc @ self.rows.T

@@ -1,0 +1,101 @@
+"""How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1).
+
+Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
+       [--points 9] [--configs default,refined]
+
+khk with tip relief, ideal gears, 40 rps, 10 N m, the vertical acceleration's RMS over 0.01 s
+at 40 kHz after 0.01 s of settling (`Simulator(phase="nominal")`). Each geometry parameter p
+is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a sweep of u over
+[-w, w]. Printed per discretisation and parameter:
+
+- ad: d RMS / d u at u = 0 by forward-mode AD (`Simulator(adjoint=diffrax.ForwardMode())`);
+- fd_1e-4: Richardson central differences at 1e-4 (tests/_fd.py's rule);
+- slope: the linear coefficient of a least-squares quadratic over the sweep (the
+  derivative of the model smoothed over the sweep's width);
+- rough: the sweep's RMS residual from that quadratic, relative to |slope| w.
+
+The discretisations: "default" (512 GMS phases per mesh, steps of at most 10 us: the
+Simulator's defaults) and "refined" (4096 phases, 1 us). A contact boundary of the GMS
+moves continuously with the geometry, but the tables are sampled at fixed phases and the
+solver at fixed instants, so the discrete RMS is piecewise smooth on the scale of ~1e-4
+in u. AD is the exact derivative of the discrete model at the point; where the roughness
+is large, that derivative is not the continuous model's.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+CONFIGS = {"default": dict(n_phase=512, max_step_us=10.0), "refined": dict(n_phase=4096, max_step_us=1.0)}
+
+
+def _richardson(fn, h):
+    cd = lambda s: (fn(s) - fn(-s)) / (2 * s)     # noqa: E731
+    return (4 * cd(h / 2) - cd(h)) / 3
+
+
+def sweep(config: str, params, half_width: float, points: int) -> list[dict]:
+    import diffrax
+    import jax
+    import jax.numpy as jnp
+
+    from gearjax import Simulator, get_train
+    from gearjax.dynamics.traced_geometry import with_geometry
+
+    train = get_train("khk", tip_relief=True)
+    cfg = train.stages[0].geometry
+    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal",
+                    adjoint=diffrax.ForwardMode(), **CONFIGS[config])
+
+    def rms(name, u):
+        s = sim.with_system(with_geometry(sim.system, train, **{name: getattr(cfg, name) * (1.0 + u)}))
+        return jnp.std(s(40.0, 10.0)[0])
+
+    rows = []
+    us = np.linspace(-half_width, half_width, points)
+    for name in params:
+        f = jax.jit(lambda u, n=name: rms(n, u))
+        ad = float(jax.jit(lambda u, n=name: jax.jvp(lambda x: rms(n, x), (u,), (1.0,))[1])(0.0))
+        fd = _richardson(lambda d: float(f(d)), 1e-4)
+        vals = np.array([float(f(u)) for u in us])
+        c2, c1, c0 = np.polyfit(us, vals, 2)
+        resid = vals - np.polyval([c2, c1, c0], us)
+        rows.append({"config": config, "param": name, "rms_g": float(f(0.0)), "ad": ad, "fd_1e-4": fd,
+                     "slope": float(c1), "ad/slope": ad / float(c1),
+                     "rough": float(np.sqrt(np.mean(resid ** 2)) / (abs(c1) * half_width))})
+    return rows
+
+
+def main(argv=None) -> int:
+    from gearjax.dynamics.traced_geometry import GEOMETRY_PARAMS
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--params", default="module_mm,helix_angle_deg,face_width_mm,pressure_angle_deg")
+    ap.add_argument("--half-width", type=float, default=2e-3)
+    ap.add_argument("--points", type=int, default=9)
+    ap.add_argument("--configs", default="default,refined")
+    a = ap.parse_args(argv)
+    params = a.params.split(",")
+    for p in params:
+        if p not in GEOMETRY_PARAMS:
+            ap.error(f"--params: {p!r} is not one of {', '.join(GEOMETRY_PARAMS)}")
+    configs = a.configs.split(",")
+    for c in configs:
+        if c not in CONFIGS:
+            ap.error(f"--configs: {c!r} is not one of {', '.join(CONFIGS)}")
+    from _bench import report
+
+    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points)]
+    report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points,
+                                        "configs": {c: CONFIGS[c] for c in configs}})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
