@@ -985,8 +985,7 @@ class ModalSolver(eqx.Module):
         "auto": 2048 for jump-free excitations with hunting periods up to 128 meshes,
         else None: the per-pair curves as given);
     max_speed_rps: the largest input speed of the static event bound (default 100).
-    The diffrax adjoint is the simulator's (`Simulator(adjoint=...)`: reverse mode by default,
-    `diffrax.ForwardMode()` for `jax.jvp`). Validated on the host, before anything is computed.
+    Validated on the host, before anything is computed.
     """
 
     plan: _Plan
@@ -1000,7 +999,6 @@ class ModalSolver(eqx.Module):
     oversample: int = eqx.field(static=True, default=1)   # the simulator's (`gearjax.dynamics.antialias`)
     n_out: int = eqx.field(static=True, default=0)        # output samples (at the simulator's fs_hz)
     filtered: tuple = eqx.field(static=True, default=())  # per channel: low-passed (accelerations)
-    adjoint: Any = eqx.field(static=True, default=None)   # the simulator's diffrax adjoint (None: reverse mode)
 
     def __init__(self, sim, steps_per_sample: Optional[int] = None, n_sub: Optional[int] = None,
                  block: Optional[int] = None,
@@ -1099,7 +1097,6 @@ class ModalSolver(eqx.Module):
         self.oversample = q
         self.n_out = int(sim.n_out)
         self.filtered = tuple(nm in lin for nm in sim.channel_names)
-        self.adjoint = getattr(sim, "adjoint", None)
 
     # ---------------------------------------------------------------- variants
     def with_system(self, system: System) -> "ModalSolver":
@@ -1274,8 +1271,7 @@ class ModalSolver(eqx.Module):
         out0 = jnp.zeros((K, len(st.channels), B), dt)
         sol = diffrax.diffeqsolve(term, ModalETDRK4(), t0=0.0, t1=grid[-1], dt0=None, y0=(Y0, out0),
                                   saveat=saveat, stepsize_controller=diffrax.StepTo(ts=grid),
-                                  adjoint=diffrax.RecursiveCheckpointAdjoint() if self.adjoint is None
-                                  else self.adjoint, max_steps=st.n_macro)
+                                  adjoint=diffrax.RecursiveCheckpointAdjoint(), max_steps=st.n_macro)
         ys = sol.ys                                                        # (n_save, K, n_ch, B)
         sig = jnp.transpose(ys, (3, 2, 0, 1)).reshape(B, len(st.channels), -1)
         a = st.n_lead - first * K

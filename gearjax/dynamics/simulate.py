@@ -150,7 +150,7 @@ class Simulator(eqx.Module):
     tilt/axial response; this solver only, not `ModalSolver`). adjoint: how diffrax
     differentiates the solve (default `diffrax.RecursiveCheckpointAdjoint()`: reverse mode,
     `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`, cheaper
-    to compile for a few parameters).
+    to compile for a few parameters; the Simulator's own solver: `ModalSolver` stays in reverse mode).
 
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
