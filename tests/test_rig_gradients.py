@@ -1,10 +1,10 @@
 """Rig stiffnesses as traced parameters (issue 17 item 1, rig class): `with_rig_stiffness`
 equals a fresh assembly of the train with that rig, and the vibration's gradient with
 respect to the bearing and tilt stiffnesses and the shafts' radius through the assembly, the modes, the
-propagators and the ETDRK4 solve equals central finite differences to 1e-4 (forward mode,
-`Simulator(adjoint=diffrax.ForwardMode())`: three parameters, and its compile is about a third
-cheaper than reverse mode's; reverse mode through the same solve is checked in test_dynamics and
-the calibration tests)."""
+propagators and the ETDRK4 solve equals central finite differences to 1e-4, in forward mode
+(`Simulator(adjoint=diffrax.ForwardMode())`, the option's test: 79 s cold against reverse mode's
+73 s here; reverse mode through the same solve is checked in test_dynamics and the calibration
+tests)."""
 import dataclasses
 
 import diffrax
