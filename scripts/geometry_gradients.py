@@ -1,9 +1,10 @@
 """How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1).
 
 Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
-       [--points 9] [--configs default,refined]
+       [--points 9] [--configs default,refined] [--grade 7]
 
-khk with tip relief, ideal gears, 40 rps, 10 N m, the vertical acceleration's RMS over 0.01 s
+khk with tip relief, ideal gears (--grade G: 2 DIN G draws, their excitation traced by
+`geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m, the vertical acceleration's RMS over 0.01 s
 at 40 kHz after 0.01 s of settling (`Simulator(phase="nominal")`). Each geometry parameter p
 is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a sweep of u over
 [-w, w]. Printed per discretisation and parameter:
@@ -40,22 +41,30 @@ def _richardson(fn, h):
     return (4 * cd(h / 2) - cd(h)) / 3
 
 
-def sweep(config: str, params, half_width: float, points: int) -> list[dict]:
+def sweep(config: str, params, half_width: float, points: int, grade=None) -> list[dict]:
     import diffrax
     import jax
     import jax.numpy as jnp
 
     from gearjax import Simulator, get_train
-    from gearjax.dynamics.traced_geometry import with_geometry
+    from gearjax.dynamics.traced_geometry import geometry_excitations, with_geometry
+    from gearjax.mesh.deviations import ProfileErrorSpec
+    from gearjax.random import draw_keys
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal",
                     adjoint=diffrax.ForwardMode(), **CONFIGS[config])
 
+    keys = draw_keys(3, np.arange(2))
+
     def rms(name, u):
-        s = sim.with_system(with_geometry(sim.system, train, **{name: getattr(cfg, name) * (1.0 + u)}))
-        return jnp.std(s(40.0, 10.0)[0])
+        vals = {name: getattr(cfg, name) * (1.0 + u)}
+        s = sim.with_system(with_geometry(sim.system, train, **vals))
+        if grade is None:
+            return jnp.std(s(40.0, 10.0)[0])
+        exc = geometry_excitations(train, keys, ProfileErrorSpec(grade=grade), **vals)
+        return jnp.mean(jax.vmap(lambda e: jnp.std(s(40.0, 10.0, (e,))[0]))(exc))
 
     rows = []
     us = np.linspace(-half_width, half_width, points)
@@ -66,7 +75,7 @@ def sweep(config: str, params, half_width: float, points: int) -> list[dict]:
         vals = np.array([float(f(u)) for u in us])
         c2, c1, c0 = np.polyfit(us, vals, 2)
         resid = vals - np.polyval([c2, c1, c0], us)
-        rows.append({"config": config, "param": name, "rms_g": float(f(0.0)), "ad": ad, "fd_1e-4": fd,
+        rows.append({"config": config, "grade": grade, "param": name, "rms_g": float(f(0.0)), "ad": ad, "fd_1e-4": fd,
                      "slope": float(c1), "ad/slope": ad / float(c1),
                      "rough": float(np.sqrt(np.mean(resid ** 2)) / (abs(c1) * half_width))})
     return rows
@@ -80,6 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--half-width", type=float, default=2e-3)
     ap.add_argument("--points", type=int, default=9)
     ap.add_argument("--configs", default="default,refined")
+    ap.add_argument("--grade", type=int, default=None, help="2 draws of this DIN 3962 grade (default: ideal gears)")
     a = ap.parse_args(argv)
     params = a.params.split(",")
     for p in params:
@@ -91,7 +101,14 @@ def main(argv=None) -> int:
             ap.error(f"--configs: {c!r} is not one of {', '.join(CONFIGS)}")
     from _bench import report
 
-    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points)]
+    if a.grade is not None:
+        from gearjax.mesh.deviations import ProfileErrorSpec
+
+        try:
+            ProfileErrorSpec(grade=a.grade)
+        except ValueError as e:
+            ap.error(f"--grade: {e}")
+    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade)]
     report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points,
                                         "configs": {c: CONFIGS[c] for c in configs}})
     return 0
