@@ -149,8 +149,9 @@ class Simulator(eqx.Module):
     any faulted slices at each phase: `gearjax.dynamics.assembly.assemble`; helical
     tilt/axial response; this solver only, not `ModalSolver`). adjoint: how diffrax
     differentiates the solve (default `diffrax.RecursiveCheckpointAdjoint()`: reverse mode,
-    `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`, cheaper
-    to compile for a few parameters; the Simulator's own solver: `ModalSolver` stays in reverse mode).
+    `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`; measured,
+    its compile is not cheaper than reverse mode's). This solver only: `ModalSolver` stays in
+    reverse mode.
 
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
