@@ -74,7 +74,7 @@ PRESETS: dict[str, Preset] = {p.name: p for p in (
     Preset("khk", "the paper's KHK helical pair (reconstructed): m_n 2 mm, 20:40, helix 21.5 deg, W 20 mm",
            (tuple(_KHK.items()),)),
     Preset("bgu_spur_17_38", "the group's public spur model: m 3 mm, 17:38, W 15 mm, tip relief, its conventions",
-           (tuple(_BGU_SPUR.items()),), gms=(("path", "reference"), ("load_angle", "pressure")),
+           (tuple(_BGU_SPUR.items()),), gms=(("path", "reference"), ("load_angle", "pressure"), ("sampling", "point")),
            rig=(("damping_frame", "absolute"),),
            # the group's model's deviation conventions (docs/excitation.md): rows uniform in
            # radius, spline, error force looked up by the nominal input angle

@@ -24,7 +24,7 @@ def test_vanishing_crowning_tends_to_the_uncrowned_gms_and_needs_a_load():
     Gauss-Legendre quadrature of the kinked k' table: 1.3e-6 achieved); assembling an
     uncrowned train adds no crowned-mesh data (its GMS stays load-independent)."""
     cfg = get_preset("khk")
-    _, k0 = gms_cycle(cfg)
+    _, k0 = gms_cycle(cfg, GMSOptions(sampling="point"))          # a crowned table is point-sampled
     _, k1 = gms_cycle(cfg.replace(crowning_um=1e-6), load_nm=10.0)
     np.testing.assert_allclose(np.asarray(k1), np.asarray(k0), rtol=1e-5)
     from gearjax.dynamics.assembly import assemble
@@ -51,7 +51,7 @@ def test_spur_single_contact_closed_form():
     Checked pointwise where the unloaded GMS has one pair in contact."""
     C = 20e-6
     cfg = get_preset("bgu_spur_17_38", tip_relief=False, crowning_um=C * 1e6)
-    opts = GMSOptions()
+    opts = GMSOptions(sampling="point")                 # the crowned table's sampling
     load = 10.0
     _, k = gms_cycle(cfg.replace(crowning_um=0.0), opts, 512)
     _, kl = gms_cycle(cfg, opts, 512, load_nm=load)
@@ -86,7 +86,7 @@ def test_static_solution_balances_the_load():
     F(delta_0) = F_0 at every phase (Newton converged), and e_c = F_0 - k_L delta_0."""
     cfg = get_preset("khk", crowning_um=8.0)
     pair = cfg.to_runtime()
-    opts = GMSOptions()
+    opts = GMSOptions(sampling="point")                 # the crowned table's sampling
     cm = crowned_mesh(pair, stiffness_table(pair, opts), opts, default_n_pairs(float(pair.eps_gamma)) + 1, None)
     _, k0 = gms_cycle(cfg.replace(crowning_um=0.0), opts, 256)
     F0 = _force(cfg, 10.0)

@@ -130,7 +130,7 @@ def test_single_pair_phases_table1(mode):
 
 def test_helix_zero_is_spur_in_both_modes():
     cfg = get_preset("khk", helix_angle_deg=0.0)
-    _, ks = gms_cycle(cfg, GMSOptions(), 256)
+    _, ks = gms_cycle(cfg, GMSOptions(sampling="point"), 256)     # the paper mode samples points
     _, kp = gms_cycle(cfg, GMSOptions(method=PaperGMS(slice_width_um=100.0)), 256)
     np.testing.assert_allclose(np.asarray(kp), np.asarray(ks), rtol=1e-6)
     # spur: steps between single and double contact, double fraction eps_alpha - 1
@@ -198,7 +198,7 @@ def test_vmap_over_geometries():
     f = jax.jit(jax.vmap(lambda p: mesh_stiffness(p, stiffness_table(p), tau, n_pairs=5)))
     kv = np.asarray(f(pairs))
     for i, c in enumerate(cfgs):
-        _, k1 = gms_cycle(c, GMSOptions(), 64)
+        _, k1 = gms_cycle(c, GMSOptions(sampling="point"), 64)
         np.testing.assert_allclose(kv[i], np.asarray(k1), rtol=1e-6)
 
 
@@ -213,3 +213,75 @@ def test_bad_gms_options():
         GMSOptions(method="exact")
     with pytest.raises(ValueError, match="mode"):
         gms_method("exact")
+
+
+@pytest.mark.parametrize("name,overrides", [("khk", dict(tip_relief=True)), ("khk", dict(helix_angle_deg=0.0))])
+def test_cell_table_is_the_mean_of_the_gms_over_each_cell(name, overrides):
+    """`sampling="cell"` (the smooth mode's default): table value j is the mean of the GMS
+    over tau in [(j - 1/2) / n, (j + 1/2) / n], against a 4000-point midpoint rule per cell.
+    Helical (kinks only): 4e-12 achieved, asserted at 1e-8 of the mean GMS. Spur: the
+    midpoint rule's own error at a pair's entry step is at most (step) / 4000, and the
+    point sample differs from the mean by up to the whole step."""
+    from gearjax.mesh.stiffness import default_n_pairs, mesh_stiffness_cells
+
+    cfg = get_preset(name, **overrides)
+    pair, opts = cfg.to_runtime(), GMSOptions()
+    assert opts.table_sampling == "cell"
+    n_pairs = default_n_pairs(float(pair.eps_gamma)) + 1
+    table = stiffness_table(pair, opts)
+    n, m = 64, 4000
+    cells = np.asarray(mesh_stiffness_cells(pair, table, n, n_pairs))
+    np.testing.assert_allclose(cells, np.asarray(gms_cycle(cfg, opts, n)[1]), rtol=1e-12)
+    tau = (np.arange(n)[:, None] + (np.arange(m) + 0.5)[None, :] / m - 0.5) / n
+    mean = np.asarray(mesh_stiffness(pair, table, jnp.asarray(tau), opts, n_pairs)).mean(1)
+    point = np.asarray(gms_cycle(cfg, GMSOptions(sampling="point"), n)[1])
+    step = np.max(np.abs(np.diff(np.asarray(gms_cycle(cfg, GMSOptions(sampling="point"), 4096)[1]))))
+    err = np.max(np.abs(cells - mean))
+    if overrides.get("helix_angle_deg") == 0.0:
+        assert err <= step / m
+        assert np.max(np.abs(point - cells)) > 0.1 * step          # a point sample keeps the step whole
+    else:
+        assert err <= 1e-8 * mean.mean()
+
+
+def test_cell_table_is_smooth_in_the_geometry():
+    """A point-sampled table is kinked in the geometry wherever a contact boundary crosses a
+    sample phase; the cell means move continuously. Over module x (1 + u), u in +-2e-3
+    (201 points), the mesh harmonics 2 and 3 of the 512-point table leave a quartic fit by
+    1.4e-5 / 1.3e-5 of their change over the sweep with cells (asserted: 1e-4) and by
+    4e-3 / 1.5e-2 point-sampled (asserted: above 1e-3); and AD = Richardson FD (1e-4) of
+    the whole cell table to 1e-5 of its largest derivative for module, helix angle, face
+    width and pressure angle (1.4e-6 achieved, pressure angle)."""
+    from gearjax.dynamics.traced_geometry import traced_pair
+    from gearjax.mesh.stiffness import default_n_pairs, gms_table
+
+    from _fd import richardson
+
+    cfg = get_preset("khk", tip_relief=True)
+    n_pairs = default_n_pairs(float(cfg.to_runtime().eps_gamma)) + 1
+
+    def table(name, u, opts):
+        pair = traced_pair(cfg, **{name: getattr(cfg, name) * (1.0 + u)})
+        return gms_table(pair, stiffness_table(pair, opts), 512, opts, n_pairs)
+
+    us = np.linspace(-2e-3, 2e-3, 201)
+    for opts, ok in ((GMSOptions(), lambda r: r < 1e-4), (GMSOptions(sampling="point"), lambda r: r > 1e-3)):
+        F = np.asarray(jax.jit(jax.vmap(lambda u: jnp.abs(jnp.fft.rfft(table("module_mm", u, opts))[2:4])))(us))
+        for c in range(2):
+            fit = np.polyval(np.polyfit(us, F[:, c], 4), us)
+            rough = np.sqrt(np.mean((F[:, c] - fit) ** 2)) / np.ptp(fit)
+            assert ok(rough), (opts.table_sampling, c + 2, rough)
+    opts = GMSOptions()
+    for name in ("module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"):
+        f = jax.jit(lambda u, n=name: table(n, u, opts))
+        ad = np.asarray(jax.jvp(f, (0.0,), (1.0,))[1])
+        fd = richardson(lambda d: np.asarray(f(d)), 1e-4)
+        assert np.max(np.abs(ad - fd)) <= 1e-5 * np.max(np.abs(ad)), name
+
+
+def test_bad_sampling():
+    with pytest.raises(ValueError, match="sampling"):
+        GMSOptions(sampling="mean")
+    with pytest.raises(ValueError, match="sampling = 'cell' needs method SmoothGMS"):
+        GMSOptions(method=PaperGMS(), sampling="cell")
+    assert GMSOptions(method=PaperGMS()).table_sampling == "point"

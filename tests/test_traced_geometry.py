@@ -60,9 +60,10 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
     matrix: the mode shapes) + log mean GMS + log static compression under 10 N m, each parameter at
     nominal x (1 + u): AD = Richardson central differences to 1e-4. The step is 1e-4 (the
     tip relief's 1e-3: F moves only ~1.6e-5 per unit of u there, and at 1e-4 the mode
-    shapes' round-off, ~1e-14 of ||C||, is 3e-4 of that slope): the GMS table is sampled at fixed phases, and a contact
-    boundary crossing a sample is a kink of the sampled function every ~1/512 of a mesh,
-    which steps of 2e-3 straddle (mean GMS: AD -0.496829 = FD(1e-4), FD(2e-3) -0.496597).
+    shapes' round-off, ~1e-14 of ||C||, is 3e-4 of that slope). The GMS table holds cell
+    means (`GMSOptions(sampling="cell")`), which move continuously with the contact
+    boundaries; a point-sampled table had a kink every ~1/512 of a mesh, where a boundary
+    crossed a sample (tests/test_stiffness.py, `test_cell_table_is_smooth_in_the_geometry`).
     The profile-error force is left out: its piecewise-linear tables (lam grid, phase
     table) have kinks at their own spacing and FD does not converge (AD -1.035629, FD
     -1.033031 at 1e-4, -1.035904 at 2e-5 for the module), though its AD is traced

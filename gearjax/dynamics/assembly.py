@@ -294,7 +294,8 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None, loa
             if load_centre == "moving":
                 m1, ez2_t = fg.m1, fg.m2
         else:
-            _, gms = gms_cycle(st.geometry.replace(crowning_um=0.0), st.gms, n_phase)   # unloaded GMS
+            opts = st.gms.at_points() if st.geometry.crowning_um > 0 else st.gms     # crowned: solved at points
+            _, gms = gms_cycle(st.geometry.replace(crowning_um=0.0), opts, n_phase)     # unloaded GMS
             if load_centre == "moving":
                 _, m1, ez2_t = load_moments_cycle(st.geometry, st.gms, n_phase)
         if load_centre == "moving":

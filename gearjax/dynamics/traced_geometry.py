@@ -4,8 +4,9 @@ excitation as functions of module, helix angle, face width, pressure angle and t
 modes and the solver.
 
 `with_geometry(system, train, stage, **values)` replaces, in an assembled `System`, what
-the stage's geometry sets: the GMS table (`mesh_stiffness` of the traced `GearPair`, smooth
-mode: the potential-energy integrals per unit width, Cohen et al. 2024 Eqs. 6-11), the mesh
+the stage's geometry sets: the GMS table (`gms_table` of the traced `GearPair`, smooth
+mode: the potential-energy integrals per unit width, Cohen et al. 2024 Eqs. 6-11, as
+cell means by default, which move continuously with the contact boundaries), the mesh
 vectors h0, h1 and E[z^2] = W^2 / 12 (`assembly.mesh_vectors`), and the two wheels' disc
 masses and inertias (`GearPair.wheel`); then the modes and the damping are recomputed
 (`with_damping`). `geometry_excitations(train, keys, spec, stage, **values)` is the stage's
@@ -72,7 +73,7 @@ def traced_pair(cfg, **values):
 def with_geometry(system: System, train: TrainConfig, stage: int = 0, zeta=None, **values) -> System:
     """The assembled `system` of `train` with stage `stage`'s geometry values traced
     (module doc); zeta: as `with_damping` (default the rig's)."""
-    from ..mesh.stiffness import mesh_stiffness, stiffness_table
+    from ..mesh.stiffness import gms_table, stiffness_table
 
     st = _check(train, stage, values)
     m = system.meshes[stage]
@@ -80,9 +81,7 @@ def with_geometry(system: System, train: TrainConfig, stage: int = 0, zeta=None,
         raise ValueError(f"stage {stage}: a faulted mesh's table is not traced here")
     pair = traced_pair(st.geometry, **values)
     n_pairs = _n_pairs(st.geometry)
-    n_phase = m.gms.shape[-1]
-    tau = jnp.arange(n_phase) / n_phase
-    gms = mesh_stiffness(pair, stiffness_table(pair, st.gms), tau, st.gms, n_pairs, None)
+    gms = gms_table(pair, stiffness_table(pair, st.gms), m.gms.shape[-1], st.gms, n_pairs, None)
     p, g = train.mesh_wheels()[stage]
     h0, h1 = mesh_vectors(system.dof_names, p, g, pair, m.phase_sign)
     mesh = eqx.tree_at(lambda x: (x.h0, x.h1, x.ez2, x.gms), m, (h0, h1, pair.width ** 2 / 12.0, gms))

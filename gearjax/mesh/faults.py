@@ -76,7 +76,7 @@ from .. import _checks
 from .geometry import GearPair, GearPairConfig
 from .profile import involute_point, tooth_profile
 from .stiffness import (GMSOptions, contact_radii, default_n_pairs, hertz_stiffness_per_width, load_moments,
-                        mesh_stiffness, n_slices_for, paper_slices, single_pair_stiffness, slice_compliances,
+                        gms_cycle, mesh_stiffness, n_slices_for, paper_slices, single_pair_stiffness, slice_compliances,
                         stiffness_table)
 
 __all__ = ["MissingTooth", "ToothBreakage", "FaceFault", "ToothDestruction", "RootCrack", "FAULT_TYPES",
@@ -1027,9 +1027,16 @@ def faulty_gms(cfg: GearPairConfig, faults, options: GMSOptions = GMSOptions(), 
                          f"for a period of {P} mesh cycles")
     tau = jnp.arange(P * n_per_mesh, dtype=jnp.float64) / n_per_mesh
     res = _faulty_jit(cfg, faults, tau, options, n_fine, n_strips, moments)
+    gms, healthy = res[0], res[1]
+    if options.table_sampling == "cell":
+        # the healthy table as the simulator's (cell means, `gms_table`), the faults' change
+        # of the stiffness at the points added to it
+        _, cells = gms_cycle(cfg.replace(crowning_um=0.0), options, n_per_mesh)
+        cells = jnp.tile(cells, P)
+        gms, healthy = gms - healthy + cells, cells
     m1, m2 = (res[3], res[4]) if moments else (None, None)
     angle = bgu_line_of_action(cfg, faults, tau, options, n_fine)
-    return FaultyGMS(tau=tau, gms=res[0], healthy=res[1], force=res[2], n_periods=P, n_per_mesh=n_per_mesh,
+    return FaultyGMS(tau=tau, gms=gms, healthy=healthy, force=res[2], n_periods=P, n_per_mesh=n_per_mesh,
                      m1=m1, m2=m2, angle=angle)
 
 

@@ -26,6 +26,7 @@ Two integration modes share all of the above:
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 import typing
 from typing import ClassVar, Optional
@@ -40,7 +41,7 @@ from .geometry import GearPair, GearPairConfig
 from .profile import involute_point, relief, tooth_profile
 
 __all__ = ["GMSOptions", "GMSMethod", "SmoothGMS", "PaperGMS", "gms_method", "n_slices_for", "StiffnessTable", "slice_compliances", "stiffness_table", "load_moments", "load_moments_cycle",
-           "single_pair_stiffness", "paper_slices", "mesh_stiffness", "gms_cycle", "SAINSOT_TABLE6",
+           "single_pair_stiffness", "paper_slices", "mesh_stiffness", "mesh_stiffness_cells", "gms_table", "gms_cycle", "SAINSOT_TABLE6",
            "hertz_stiffness_per_width"]
 
 # Paper Table 6 (Sainsot et al. 2004): X* = A/theta_f^2 + B h_f^2 + C h_f/theta_f + D/theta_f + E h_f + F
@@ -132,12 +133,18 @@ class GMSOptions(eqx.Module):
     load_angle: "local" (the force along the line of action, load angle at the contact
         point) or "pressure" (components at the constant pressure angle, as the
         group's spur model does).
+    sampling: how the simulator's table over one mesh cycle samples the GMS: "cell" (value
+        j the mean over the cell of phase j, `mesh_stiffness_cells`: contact boundaries
+        move the table continuously, so it is smooth in the geometry; smooth mode only)
+        or "point" (the GMS at the phase, as the group's model samples it; the paper
+        mode's only choice). None (default): "cell" in smooth mode, "point" in paper mode.
     """
 
     method: GMSMethod = SmoothGMS()
     n_table: int = eqx.field(static=True, default=129)
     path: str = eqx.field(static=True, default="line_of_action")
     load_angle: str = eqx.field(static=True, default="local")
+    sampling: Optional[str] = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if not isinstance(self.method, GMSMethod):
@@ -145,6 +152,23 @@ class GMSOptions(eqx.Module):
         _checks.integer("n_table", self.n_table, 8, 100_000)
         _checks.choice("path", self.path, ("line_of_action", "reference"))
         _checks.choice("load_angle", self.load_angle, ("local", "pressure"))
+        if self.sampling is not None:
+            _checks.choice("sampling", self.sampling, ("cell", "point"))
+            if self.sampling == "cell" and self.method.mode != "smooth":
+                raise ValueError("sampling = 'cell' needs method SmoothGMS() (the paper mode's slice masks are "
+                                 "sampled at points); valid for PaperGMS: 'point'")
+
+    def at_points(self) -> "GMSOptions":
+        """These options with sampling "point" (a crowned mesh's loaded GMS is solved at the
+        table's phases, so its unloaded table is sampled there too)."""
+        return dataclasses.replace(self, sampling="point")
+
+    @property
+    def table_sampling(self) -> str:
+        """The resolved sampling: "cell" or "point"."""
+        if self.sampling is not None:
+            return self.sampling
+        return "cell" if self.method.mode == "smooth" else "point"
 
     @property
     def mode(self) -> str:
@@ -309,6 +333,22 @@ class StiffnessTable(eqx.Module):
         k0, k1 = self.k[i], self.k[i + 1]
         return self.K[i] + k0 * d + (k1 - k0) * d**2 / (2.0 * h)
 
+    def integral2(self, lam):
+        """G(lam) = int_0^lam K(clip(x, 0, 1)) dx for any real lam: 0 below 0, the exact
+        (piecewise-cubic) integral of K on [0, 1], K(1) (lam - 1) added above 1. Its
+        derivative K(clip(lam)) is continuous, so G is C1 in lam."""
+        n = self.k.shape[-1]
+        h = 1.0 / (n - 1)
+        k0, k1, K0 = self.k[:-1], self.k[1:], self.K[:-1]
+        seg = K0 * h + k0 * h**2 / 2.0 + (k1 - k0) * h**2 / 6.0          # int of K over segment i
+        G = jnp.concatenate([jnp.zeros(1), jnp.cumsum(seg)])
+        x = jnp.clip(lam, 0.0, 1.0)
+        i = jnp.clip(jnp.floor(x / h).astype(jnp.int32), 0, n - 2)
+        d = x - i * h
+        a, b = self.k[i], self.k[i + 1]
+        inner = G[i] + self.K[i] * d + a * d**2 / 2.0 + (b - a) * d**3 / (6.0 * h)
+        return inner + self.K[-1] * jnp.maximum(lam - 1.0, 0.0)
+
 
 def stiffness_table(pair: GearPair, options: GMSOptions = GMSOptions()) -> StiffnessTable:
     """Tabulate k'(lam) = 1 / (1/k_h' + sum_wheels (bending + shear + axial + fillet)) (Eq. 6)."""
@@ -386,6 +426,32 @@ def mesh_stiffness(pair: GearPair, table: StiffnessTable, tau, options: GMSOptio
     return jnp.sum(k, -1)
 
 
+def mesh_stiffness_cells(pair: GearPair, table: StiffnessTable, n_phase: int, n_pairs: int = 4):
+    """Smooth-mode GMS [N/m] averaged over the n_phase cells of one mesh period: value j is
+    the mean of `mesh_stiffness` over tau in [(j - 1/2) / n, (j + 1/2) / n] (Eqs. 12-13),
+    exact through the antiderivative in lam of the single-pair stiffness (helical:
+    W / r (G(lam) - G(lam - r)), G = `StiffnessTable.integral2`; spur: W K(lam)).
+
+    A point sample of the GMS is a kinked function of the geometry wherever a contact
+    boundary (a pair entering or leaving, a face end) crosses a sample phase, a spur
+    pair's step even a jump; the cell mean moves continuously (C1) with the boundary, so
+    the table, and the solve through it, are smooth in the geometry (issue 17 item 1)."""
+    r = _lag(pair)
+    spur = r < 1e-12
+    r_safe = jnp.where(spur, 1.0, r)
+    d = 1.0 / n_phase
+    tau = jnp.arange(n_phase, dtype=jnp.float64) * d
+    j = jnp.arange(-1, n_pairs, dtype=jnp.float64)       # pair -1: the last cell reaches past tau = 1
+
+    def prim(t):                                          # antiderivative in tau, summed over pairs
+        lam = (t[:, None] + j) / pair.eps_alpha
+        hel = pair.width / r_safe * (table.integral2(lam) - table.integral2(lam - r_safe))
+        sp = pair.width * table.integral(lam)
+        return jnp.sum(jnp.where(spur, sp, hel), -1) * pair.eps_alpha
+
+    return (prim(tau + 0.5 * d) - prim(tau - 0.5 * d)) / d
+
+
 def load_moments(pair: GearPair, table: StiffnessTable, tau, options: GMSOptions = GMSOptions(),
                  n_pairs: int = 4, n_slices: Optional[int] = None, n_strips: int = 256):
     """Where the mesh stiffness sits across the face at mesh phase tau: (m1, m2), the
@@ -449,11 +515,13 @@ def n_slices_for(cfg: GearPairConfig, options: GMSOptions) -> Optional[int]:
 
 def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points: int = 512,
               load_nm: Optional[float] = None):
-    """GMS over one mesh cycle for a config: returns (tau (n,), gms (n,) [N/m]).
+    """GMS over one mesh cycle for a config: returns (tau (n,), gms (n,) [N/m]), the table
+    the simulator uses (`gms_table`: cell means about tau in smooth mode by default).
 
     load_nm: torque on the driven gear [N m]; required when the pair is crowned
     (`crowning_um` > 0: the loaded GMS of `gearjax.mesh.crowning` then depends on the
-    load), ignored otherwise. Validates everything before any computation.
+    load, and is solved at the points tau, so a crowned table is point-sampled), ignored
+    otherwise. Validates everything before any computation.
     """
     options.check_against(cfg)
     n_points = _checks.integer("n_points", n_points, 2, 10_000_000)
@@ -462,6 +530,7 @@ def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points:
         if load_nm is None:
             raise ValueError(f"load_nm is required: crowning_um = {cfg.crowning_um:g} makes the GMS depend on the load")
         load_nm = _checks.number("load_nm", load_nm, 0.0, 1e6, unit="N m")
+        options = options.at_points()
     pair = cfg.to_runtime()
     n_pairs = default_n_pairs(float(pair.eps_gamma)) + 1
     n_slices = n_slices_for(cfg, options)
@@ -471,7 +540,7 @@ def gms_cycle(cfg: GearPairConfig, options: GMSOptions = GMSOptions(), n_points:
                          f"[{cfg.face_width_mm * 1e3 / lim:.3g}, {cfg.face_width_mm * 1e3:g}] um for "
                          f"{n_points} points ({n_slices} slices would be evaluated per point and pair)")
     tau = jnp.arange(n_points) / n_points
-    k = _gms_jit(pair, tau, options, n_pairs, n_slices)
+    k = _gms_jit(pair, n_points, options, n_pairs, n_slices)
     if crowned:
         from .crowning import crowned_mesh, loaded_mesh
 
@@ -486,7 +555,15 @@ def _table_jit(pair, options):
     return stiffness_table(pair, options)
 
 
+def gms_table(pair: GearPair, table: StiffnessTable, n_phase: int, options: GMSOptions = GMSOptions(),
+              n_pairs: int = 4, n_slices: Optional[int] = None):
+    """The simulator's GMS table [N/m] at phases j / n_phase, j = 0 .. n_phase - 1, sampled
+    as `options.table_sampling` says (cell means or point values)."""
+    if options.table_sampling == "cell":
+        return mesh_stiffness_cells(pair, table, n_phase, n_pairs)
+    return mesh_stiffness(pair, table, jnp.arange(n_phase) / n_phase, options, n_pairs, n_slices)
+
+
 @eqx.filter_jit
-def _gms_jit(pair, tau, options, n_pairs, n_slices):
-    table = stiffness_table(pair, options)
-    return mesh_stiffness(pair, table, tau, options, n_pairs, n_slices)
+def _gms_jit(pair, n_points, options, n_pairs, n_slices):
+    return gms_table(pair, stiffness_table(pair, options), n_points, options, n_pairs, n_slices)
