@@ -16,11 +16,12 @@ is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a swee
 - rough: the sweep's RMS residual from that quadratic, relative to |slope| w.
 
 The discretisations: "default" (512 GMS phases per mesh, steps of at most 10 us: the
-Simulator's defaults) and "refined" (4096 phases, 1 us). A contact boundary of the GMS
-moves continuously with the geometry, but the tables are sampled at fixed phases and the
-solver at fixed instants, so the discrete RMS is piecewise smooth on the scale of ~1e-4
-in u. AD is the exact derivative of the discrete model at the point; where the roughness
-is large, that derivative is not the continuous model's.
+Simulator's defaults) and "refined" (4096 phases, 1 us). The GMS tables hold cell means
+(`GMSOptions(sampling="cell")`), which move continuously with the contact boundaries; what
+is left rough is the solver's discretisation (unresolved high modes at 10 us) and the modal
+propagators' round-off (docs/calibration.md). AD is the exact derivative of the discrete
+model at the point; where the roughness is large, that derivative is not the continuous
+model's.
 """
 from __future__ import annotations
 
