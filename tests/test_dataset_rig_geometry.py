@@ -112,9 +112,10 @@ def test_spur_lanes_keep_the_drawn_excitations():
 
 
 @pytest.mark.parametrize("line, match", [
-    ('helix_angle_deg = {dist = "uniform", low = 0.0, high = 25.0}',
-     r"module_mm, helix_angle_deg, face_width_mm: the GMS at preset khk with .* has \d+ jump cells, the "
-     r"mid-range geometry's 0"),
+    # spur to helical on point-sampled tables (the group's preset; the default cell means have no jumps)
+    ('presets = ["bgu_spur_17_38"]\nhelix_angle_deg = {dist = "uniform", low = 0.0, high = 25.0}',
+     r"module_mm, helix_angle_deg, face_width_mm: the GMS at preset bgu_spur_17_38 with .* has \d+ jump cells, "
+     r"the mid-range geometry's 0"),
     ('teeth_gear = {dist = "integer", low = 38, high = 200}', r"teeth_gear: a random teeth count takes at most 64 values"),
     ('ecc_gear_um = [10.0]', r"module_mm: random geometry with ecc_gear_um is not supported"),
     ('faults = ["missing:wheel=gear,tooth=0"]', r"module_mm: random geometry with faults is not supported"),
@@ -123,7 +124,7 @@ def test_spur_lanes_keep_the_drawn_excitations():
 def test_bad_random_geometry_names_the_key(line, match):
     import gearjax.datasets as D
 
-    key = line.split(" =")[0]
-    base = "\n".join(x for x in GEO_SPEC.splitlines() if not x.startswith(key + " ="))
+    keys = [x.split(" =")[0] for x in line.splitlines()]
+    base = "\n".join(x for x in GEO_SPEC.splitlines() if not any(x.startswith(k + " =") for k in keys))
     with pytest.raises(ValueError, match=match):
         D.DatasetSpec.from_toml(base.replace("[advanced]", line + "\n[advanced]"))

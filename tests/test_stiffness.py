@@ -259,24 +259,24 @@ def test_cell_table_is_smooth_in_the_geometry():
 
     cfg = get_preset("khk", tip_relief=True)
     n_pairs = default_n_pairs(float(cfg.to_runtime().eps_gamma)) + 1
+    names = ("module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg")
 
-    def table(name, u, opts):
-        pair = traced_pair(cfg, **{name: getattr(cfg, name) * (1.0 + u)})
+    def table(u, opts):                       # u: (4,) relative changes of `names`
+        pair = traced_pair(cfg, **{k: getattr(cfg, k) * (1.0 + u[i]) for i, k in enumerate(names)})
         return gms_table(pair, stiffness_table(pair, opts), 512, opts, n_pairs)
 
     us = np.linspace(-2e-3, 2e-3, 201)
     for opts, ok in ((GMSOptions(), lambda r: r < 1e-4), (GMSOptions(sampling="point"), lambda r: r > 1e-3)):
-        F = np.asarray(jax.jit(jax.vmap(lambda u: jnp.abs(jnp.fft.rfft(table("module_mm", u, opts))[2:4])))(us))
+        F = np.asarray(jax.jit(jax.vmap(lambda u: jnp.abs(jnp.fft.rfft(table(jnp.zeros(4).at[0].set(u), opts))[2:4])))(us))
         for c in range(2):
             fit = np.polyval(np.polyfit(us, F[:, c], 4), us)
             rough = np.sqrt(np.mean((F[:, c] - fit) ** 2)) / np.ptp(fit)
             assert ok(rough), (opts.table_sampling, c + 2, rough)
-    opts = GMSOptions()
-    for name in ("module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"):
-        f = jax.jit(lambda u, n=name: table(n, u, opts))
-        ad = np.asarray(jax.jvp(f, (0.0,), (1.0,))[1])
-        fd = richardson(lambda d: np.asarray(f(d)), 1e-4)
-        assert np.max(np.abs(ad - fd)) <= 1e-5 * np.max(np.abs(ad)), name
+    f = jax.jit(lambda u: table(u, GMSOptions()))
+    ad = np.asarray(jax.jit(jax.jacfwd(f))(jnp.zeros(4)))                   # (512, 4)
+    for i, name in enumerate(names):
+        fd = richardson(lambda d: np.asarray(f(jnp.zeros(4).at[i].set(d))), 1e-4)
+        assert np.max(np.abs(ad[:, i] - fd)) <= 1e-5 * np.max(np.abs(ad[:, i])), name
 
 
 def test_bad_sampling():

@@ -254,7 +254,7 @@ _FNS: dict = {}
 
 def _tables_fn(geometry, options, entry: FaultEntry):
     """jit(vmap) of (random sizes (B,) each) -> (GMS (B, P n), fault force (B, P n)), and P."""
-    from ..mesh.faults import check_faults, fault_period, faulty_gms_at, with_sizes
+    from ..mesh.faults import check_faults, fault_period, faulty_gms_at, healthy_cells, with_sizes
 
     key = (geometry, options, entry)
     if key not in _FNS:
@@ -262,11 +262,12 @@ def _tables_fn(geometry, options, entry: FaultEntry):
         P = fault_period(geometry, [nominal])
         tau = jnp.arange(P * N_PHASE, dtype=jnp.float64) / N_PHASE
         names = tuple(k for k, _ in entry.random)
+        cells = healthy_cells(geometry, options, N_PHASE, P)      # as `faulty_gms`
 
         def one(*vals):
             f = with_sizes(nominal, **dict(zip(names, vals))) if names else nominal
-            g, _, force = faulty_gms_at(geometry, (f,), tau, options, validate=False)
-            return g, force
+            g, h, force = faulty_gms_at(geometry, (f,), tau, options, validate=False)
+            return (g if cells is None else g - h + cells), force
 
         fn = jax.jit(jax.vmap(one)) if names else jax.jit(lambda: tuple(v[None] for v in one()))
         _FNS[key] = (fn, P, names)

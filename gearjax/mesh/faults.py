@@ -1013,6 +1013,17 @@ def _rows(t: Optional[FaultTables], idx):
     return FaultTables(w=t.w[:, idx], c=t.c[:, idx], e=t.e[:, idx], z=t.z[idx], dz=t.dz[idx])
 
 
+def healthy_cells(cfg: GearPairConfig, options: GMSOptions, n_per_mesh: int, n_periods: int):
+    """The healthy table of a faulty one as the simulator's (`gms_cycle`: cell means in
+    smooth mode by default), tiled over n_periods mesh periods, or None when the options
+    sample points. A faulty table on cells is this plus the faults' change of the stiffness
+    at the points (faulty - healthy from `faulty_gms_at`)."""
+    if options.table_sampling != "cell":
+        return None
+    _, cells = gms_cycle(cfg.replace(crowning_um=0.0), options, n_per_mesh)
+    return jnp.tile(cells, n_periods)
+
+
 def faulty_gms(cfg: GearPairConfig, faults, options: GMSOptions = GMSOptions(), n_per_mesh: int = 512,
                n_fine: int = 2049, n_strips: int = 60, moments: bool = False) -> FaultyGMS:
     """The faulty GMS over its period (`fault_period` mesh cycles: the faulted tooth meets
@@ -1028,11 +1039,8 @@ def faulty_gms(cfg: GearPairConfig, faults, options: GMSOptions = GMSOptions(), 
     tau = jnp.arange(P * n_per_mesh, dtype=jnp.float64) / n_per_mesh
     res = _faulty_jit(cfg, faults, tau, options, n_fine, n_strips, moments)
     gms, healthy = res[0], res[1]
-    if options.table_sampling == "cell":
-        # the healthy table as the simulator's (cell means, `gms_table`), the faults' change
-        # of the stiffness at the points added to it
-        _, cells = gms_cycle(cfg.replace(crowning_um=0.0), options, n_per_mesh)
-        cells = jnp.tile(cells, P)
+    cells = healthy_cells(cfg, options, n_per_mesh, P)
+    if cells is not None:
         gms, healthy = gms - healthy + cells, cells
     m1, m2 = (res[3], res[4]) if moments else (None, None)
     angle = bgu_line_of_action(cfg, faults, tau, options, n_fine)
