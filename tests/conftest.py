@@ -7,9 +7,24 @@ its tests skip when it is absent, except under CI (CI=true), where that is a fai
 import os
 from pathlib import Path
 
-import pytest
+# The XLA CPU compiler of the test processes (and of the kernels, CLI subprocesses and dask
+# workers they start, which inherit the environment), set before JAX starts its backend:
+# the legacy elemental emitters at LLVM optimisation level 0 instead of the fusion emitters.
+# The suite's cost is mostly compiling (on test_dynamics + test_faults: 483 s of 592 s), and
+# this compiles 2.5x cheaper: test_dynamics + test_modulation in one process, no compilation
+# cache, 514 -> 206 user CPU-s (383 -> 190 s). The programs are the same operations, so the
+# results agree to round-off (an RMS to 3e-11 relative); they run up to 1.5x slower, which a
+# test's small sizes do not feel. GEARJAX_TEST_XLA_FAST=0 keeps XLA's defaults (as the wheel
+# check, scripts/check_wheel.sh, and every user run do); flags already in XLA_FLAGS win.
+_FAST_XLA = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0",
+             "--xla_llvm_disable_expensive_passes=true")
+if os.environ.get("GEARJAX_TEST_XLA_FAST", "1") != "0":
+    _have = os.environ.get("XLA_FLAGS", "")
+    os.environ["XLA_FLAGS"] = " ".join([_have] + [f for f in _FAST_XLA if f.split("=")[0] not in _have]).strip()
 
-import gearjax  # noqa: F401  (enables float64)
+import pytest  # noqa: E402
+
+import gearjax  # noqa: E402,F401  (enables float64)
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "tests" / "data" / "bgu-spur"

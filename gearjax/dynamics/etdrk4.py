@@ -130,13 +130,22 @@ def etd_squarings(system: System, h) -> tuple:
     return n_squarings(np.abs(L * h).sum(0).max() + 1.0), n_squarings(np.abs(L * h / 2).sum(0).max() + 1.0)
 
 
+def _horner(z, coefs):
+    """sum_j coefs[j] z^j by Horner's rule (one multiply-add per term: a small program)."""
+    acc = jnp.full_like(z, coefs[-1])
+    for c in coefs[-2::-1]:
+        acc = acc * z + c
+    return acc
+
+
 def _phi_scalar(z, k):
-    """phi_k(z) for complex z: series for |z| < 0.5, closed form otherwise."""
+    """phi_k(z) for complex z: series sum_j z^j / (j + k)! for |z| < 0.5 (22 terms: below
+    round-off there), closed form (e^z - sum_{j<k} z^j / j!) / z^k otherwise."""
     small = jnp.abs(z) < 0.5
     zs = jnp.where(small, z, 0.0)
-    series = sum(zs**j / float(math.factorial(j + k)) for j in range(22))
+    series = _horner(zs, [1.0 / math.factorial(j + k) for j in range(22)])
     zb = jnp.where(small, 1.0, z)
-    closed = jnp.exp(zb) - sum(zb**j / float(math.factorial(j)) for j in range(k))
+    closed = jnp.exp(zb) - (_horner(zb, [1.0 / math.factorial(j) for j in range(k)]) if k else 0.0)
     closed = closed / zb**k
     return jnp.where(small, series, closed)
 
@@ -159,6 +168,14 @@ def _block_fn(w, c, h, k):
 
 
 def modal_etd_matrices(system: System, h) -> ETDMatrices:
+    """Exact propagators from the modal decomposition (`_modal_etd_matrices`) for the step
+    h [s] (a number: `ETDMatrices.h` is static). Called eagerly (e.g. by `Simulator`) it
+    runs one compiled program per system layout, whatever h (cached on disk where JAX's
+    compilation cache is on), instead of some sixty single operations; inlined when traced."""
+    return ETDMatrices(float(h), *_modal_etd_jit(system, h))
+
+
+def _modal_etd_matrices(system: System, h) -> tuple:
     """Exact propagators from the modal decomposition (C diagonal in the modes of
     (K_mean, M)): each mode is a damped oscillator whose phi-functions have closed forms,
     so there is no scaling-and-squaring round-off and the result is smooth in the
@@ -185,7 +202,10 @@ def modal_etd_matrices(system: System, h) -> ETDMatrices:
     f1 = comb(p1, tuple(-3 * v for v in p2), tuple(4 * v for v in p3))
     f2 = tuple(2 * (x - 2 * y) for x, y in zip(p2, p3))
     f3 = tuple(4 * y - x for x, y in zip(p2, p3))
-    return ETDMatrices(h=float(h), E=E, E2=E2, Q=force(q1, 0.5 * h), f1=force(f1, h), f2=force(f2, h), f3=force(f3, h))
+    return E, E2, force(q1, 0.5 * h), force(f1, h), force(f2, h), force(f3, h)
+
+
+_modal_etd_jit = jax.jit(_modal_etd_matrices)      # h traced: one program per system layout
 
 
 def etd_matrices(system: System, h, squarings: Optional[tuple] = None, method: Optional[str] = None) -> ETDMatrices:
