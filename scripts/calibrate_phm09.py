@@ -100,24 +100,46 @@ def path_starts(cfg: CalibrationConfig, pairs: bool) -> list:
     return [{f"path_hz_{c}": f for c, f in zip(CHANNELS, pair)} for pair in combos]
 
 
-def fit(df: pd.DataFrame, cfg: CalibrationConfig, grid: list, log=print):
-    """Geometry scan at the start damping (the path's frequencies started from each of
-    PATH_STARTS_HZ), every pair of starts at the best geometry, then the damping-profiled
-    fit from there."""
+def fit_all(problems: list, cfg: CalibrationConfig, grid: list, tags: list, log=print) -> tuple:
+    """Fits of `problems` (the first on every measured speed, the others on subsets of them:
+    leave-one-speed-out), each: geometry scan at the start damping (the path's frequencies
+    started from each of PATH_STARTS_HZ), every pair of starts at its best geometry, then the
+    damping-profiled fit from there. The scans share the first problem's solves (a subset's
+    statistics are the first problem's at its speeds, `scan_geometry(subsets=...)`: the same
+    numbers its own solves would give, no data of the left-out speed enter). Returns
+    ([(result, scan table, geometry, problem) per problem], wall times [s])."""
     t0 = time.perf_counter()
-    prob = CalibrationProblem(df, cfg)
-    scan, best, u = scan_geometry(prob, grid, starts=path_starts(cfg, pairs=False))
-    geom = {k: float(scan.loc[scan["loss"].idxmin(), k]) for k in grid[0]}
-    log(f"  scan: best {geom}, loss {scan['loss'].min():.4f} (worst {scan['loss'].max():.4f}), "
-        f"{time.perf_counter() - t0:.1f} s")
+    scans = scan_geometry(problems[0], grid, starts=path_starts(cfg, pairs=False), subsets=problems[1:])
+    scans = scans if len(problems) > 1 else [scans]
+    geoms = [{k: float(sc.loc[sc["loss"].idxmin(), k]) for k in grid[0]} for sc, _, _ in scans]
+    wall = {"scan_s": time.perf_counter() - t0, "path_s": 0.0, "damping_s": []}
+    log(f"scan of {len(grid)} geometries for {len(problems)} fits: {wall['scan_s']:.1f} s")
+    for tag, (sc, _, _), g in zip(tags, scans, geoms):
+        log(f"{tag}  scan: best {g}, loss {sc['loss'].min():.4f} (worst {sc['loss'].max():.4f})")
+    best = [(p, u) for _, p, u in scans]
     if "path" in cfg.free:
+        for g in [dict(t) for t in dict.fromkeys(tuple(g.items()) for g in geoms)]:
+            t1 = time.perf_counter()
+            ks = [k for k, gk in enumerate(geoms) if gk == g]
+            subs = [k for k in ks if k > 0]
+            again = scan_geometry(problems[0], [g], starts=path_starts(cfg, pairs=True),
+                                  subsets=[problems[k] for k in subs])
+            again = again if subs else [again]
+            for k, (tab, p, u) in zip([0] + subs, again):
+                if k in ks:
+                    best[k] = (p, u)
+                    log(f"{tags[k]}  path starts in pairs at {g}: loss {tab['loss'].iloc[0]:.4f}")
+            wall["path_s"] += time.perf_counter() - t1
+            log(f"  ({time.perf_counter() - t1:.1f} s)")
+    out = []
+    for tag, (sc, _, _), g, (p, u) in zip(tags, scans, geoms, best):
         t1 = time.perf_counter()
-        again, best, u = scan_geometry(prob, [geom], starts=path_starts(cfg, pairs=True))
-        log(f"  path starts in pairs at {geom}: loss {again['loss'].iloc[0]:.4f}, {time.perf_counter() - t1:.1f} s")
-    t1 = time.perf_counter()
-    res = calibrate(None, problem=best, u0=u)
-    log(f"  damping-profiled fit: {res.iterations} iterations, {res.n_solves} solves, {time.perf_counter() - t1:.1f} s")
-    return res, scan, geom, best
+        res = calibrate(None, problem=p, u0=u)
+        wall["damping_s"].append(time.perf_counter() - t1)
+        log(f"{tag}  damping-profiled fit: {res.iterations} iterations, {res.n_solves} solves, "
+            f"{time.perf_counter() - t1:.1f} s")
+        out.append((res, sc, g, p))
+    return out, wall
 
 
 def order_table(prob, res) -> pd.DataFrame:
@@ -196,9 +218,14 @@ def main(argv=None):
     if _floats(a.face_widths):
         axes["face_width_mm"] = _floats(a.face_widths)
     grid = geometry_grid(**axes)
-    print(f"fit: {len(grid)} geometries, then damping", flush=True)
-    res, scan, geom, prob = fit(df, cfg, grid)
-    t_fit = time.perf_counter() - t0
+    left_out = [] if a.no_loso else sorted(float(v) for v in df["nominal_speed_hz"].unique())
+    problems = [CalibrationProblem(df, cfg)] + [CalibrationProblem(df[df["nominal_speed_hz"] != s], cfg)
+                                                for s in left_out]
+    tags = ["fit"] + [f"LOSO {s:g} Hz" for s in left_out]
+    print(f"fit: {len(grid)} geometries, then damping; {len(left_out)} leave-one-speed-out fits", flush=True)
+    fits, wall = fit_all(problems, cfg, grid, tags)
+    res, scan, geom, prob = fits[0]
+    t_fit = wall["scan_s"] + wall["path_s"] + wall["damping_s"][0]     # the fit's own share: the scans are shared
     print(f"fit: loss {res.loss:.4g}, {res.iterations} outer iterations, {res.n_solves} solves, {t_fit:.1f} s")
     for n in res.names:
         print(f"  {n:14s} {res.values[n]:.4g} +- {res.std_errors[n]:.2g}")
@@ -222,12 +249,10 @@ def main(argv=None):
         "speed": "nominal speed (30/40/50 Hz) used in the model; measured is 0.2-1.3 % lower"},
         "geometry_scan": scan.to_dict(orient="records"), "identifiability": ident,
         "load_ratios": ratios.to_dict(orient="records"), "order_points": orders.to_dict(orient="records"),
-        "fit_wall_s": t_fit}
-    if not a.no_loso:
+        "fit_wall_s": t_fit, "wall_s": wall}
+    if left_out:
         loso = []
-        for s_out in sorted(df["nominal_speed_hz"].unique()):
-            tr = df[df["nominal_speed_hz"] != s_out]
-            r2, _, g2, _ = fit(tr, cfg, grid, log=lambda m: print(f"LOSO {s_out:g} Hz" + m))
+        for s_out, (r2, _, g2, _) in zip(left_out, fits[1:]):
             model = r2.model()
             te = df[df["nominal_speed_hz"] == s_out].groupby(["load_label", "channel"])["rms_g"] \
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))

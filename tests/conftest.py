@@ -9,15 +9,17 @@ from pathlib import Path
 
 # The XLA CPU compiler of the test processes (and of the kernels, CLI subprocesses and dask
 # workers they start, which inherit the environment), set before JAX starts its backend:
-# the legacy elemental emitters at LLVM optimisation level 0 instead of the fusion emitters.
-# The suite's cost is mostly compiling (on test_dynamics + test_faults: 483 s of 592 s), and
-# this compiles 2.5x cheaper: test_dynamics + test_modulation in one process, no compilation
-# cache, 514 -> 206 user CPU-s (383 -> 190 s). The programs are the same operations, so the
-# results agree to round-off (an RMS to 3e-11 relative); they run up to 1.5x slower, which a
-# test's small sizes do not feel. GEARJAX_TEST_XLA_FAST=0 keeps XLA's defaults (as the wheel
-# check, scripts/check_wheel.sh, and every user run do); flags already in XLA_FLAGS win.
-_FAST_XLA = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=0",
-             "--xla_llvm_disable_expensive_passes=true")
+# XLA's legacy elemental emitters instead of its fusion emitters. The suite's cost is mostly
+# compiling (test_dynamics + test_faults: 483 s of 592 s), and these compile a third cheaper
+# (test_dynamics' gradient program: 21.0 -> 13.6 s of backend compile, 18.1 -> 14.5 s wall).
+# The operations are the same, so results agree to round-off (an RMS to 3e-11 relative;
+# test_faults' extent_mm severity gradient to its 6 digits). Not used, measured wrong: LLVM optimisation
+# level 0 (--xla_backend_optimization_level=0, which JAX_DISABLE_MOST_OPTIMIZATIONS sets)
+# compiled 1.5x cheaper still but gave a reverse-mode gradient 11.6 % off (test_faults'
+# extent_mm severity: AD -8.207 against FD -9.284, the default's AD -9.2836).
+# GEARJAX_TEST_XLA_FAST=0 keeps XLA's defaults (as the wheel check, scripts/check_wheel.sh,
+# and every user run do); a flag already in XLA_FLAGS wins.
+_FAST_XLA = ("--xla_cpu_use_fusion_emitters=false",)
 if os.environ.get("GEARJAX_TEST_XLA_FAST", "1") != "0":
     _have = os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = " ".join([_have] + [f for f in _FAST_XLA if f.split("=")[0] not in _have]).strip()

@@ -67,6 +67,40 @@ def test_scan_recovers_the_module(problem):
         2.0, rel=1e-3)
 
 
+def _synthetic(problem, module_mm, x):
+    """The measured table the model gives at module_mm and parameters x (damping, error
+    scale, gain): log model - log 1 per point of the problem's unit table."""
+    truth = problem.with_geometry({"module_mm": module_mm})
+    r = np.asarray(truth.residuals(truth.to_u(np.asarray(x))))
+    return pd.DataFrame([dict(speed_rps=p.speed_rps, load_nm=float(p.load_label[:-2]), channel=CH[0],
+                              rms_g=math.exp(r[i])) for i, p in truth.points.iterrows()])
+
+
+def test_scan_of_subsets_equals_their_own_scans(problem):
+    """scan_geometry(subsets=...) (the leave-one-speed-out fits of scripts/calibrate_phm09.py):
+    a problem on one of the two speeds, scanned on the two-speed problem's solves, gives the
+    table and best point of its own scan (its own solves at that speed); a subset with a
+    speed the problem lacks, or another configuration, is refused."""
+    meas = _synthetic(problem, 3.15, [0.05, 1.3, 2.0])
+    meas.loc[meas["speed_rps"] == SPEEDS[0], "rms_g"] *= 1.2     # the full problem: no exact fit
+    full = problem.with_measured(meas)
+    sub = CalibrationProblem(meas[meas["speed_rps"] == SPEEDS[1]], CalibrationConfig(**BASE))
+    grid = geometry_grid(module_mm=(3.0, 3.15))
+    (t_full, _, _), (t_sub, best, u) = scan_geometry(full, grid, subsets=[sub])
+    t_own, best_own, u_own = scan_geometry(sub, grid)
+    cols = ["loss", "rms_loss", "error_scale", "gain_vertical"]
+    np.testing.assert_allclose(t_sub[cols].to_numpy(), t_own[cols].to_numpy(), rtol=1e-6, atol=1e-9)
+    assert t_sub.loc[1, "loss"] < 1e-8 < 1e-4 < t_full.loc[1, "loss"]     # the subset's data, not the problem's
+    assert best.config.geometry == best_own.config.geometry
+    np.testing.assert_allclose(np.asarray(u), np.asarray(u_own), rtol=1e-6, atol=1e-9)
+    other = CalibrationProblem(_table().assign(speed_rps=30.0), CalibrationConfig(**BASE))
+    with pytest.raises(ValueError, match="speed 30 rps is not among"):
+        scan_geometry(full, grid, subsets=[other])
+    alien = CalibrationProblem(meas, CalibrationConfig(**{**BASE, "draws": 2}))
+    with pytest.raises(ValueError, match="same configuration"):
+        scan_geometry(full, grid, subsets=[alien])
+
+
 def test_held_torque_equals_the_fixed_torque_problem():
     """Free torque with the 20 N m label held: the loss at torque_5Nm = 5 equals that of the
     problem with both torques fixed (from the table), and only torque_5Nm is free."""

@@ -92,6 +92,14 @@ class Spectra(eqx.Module):
         return power, _line_amplitudes(Y, self.lines_pos[speed_index][:, None, None],
                                        self.lines_neg[speed_index][:, None, None])
 
+    def at_speeds(self, index) -> "Spectra":
+        """The statistics at the speeds `index` (positions along S): what a basis of only
+        those speeds gives (same draws, same solves), e.g. for a problem that leaves
+        speeds out (`gearjax.calibrate.scan.scan_geometry`'s `subsets`)."""
+        i = jnp.asarray(index, dtype=int)
+        return eqx.tree_at(lambda s: (s.X, s.lines_pos, s.lines_neg), self,
+                           (self.X[i], self.lines_pos[i], self.lines_neg[i]))
+
     def projections(self):
         """(S, D, C, nb, max(1, O)) complex order amplitudes of each basis response (H = 1)."""
         Y = jnp.moveaxis(self.X, 2, 3)                                  # (S, D, C, nb, F)
