@@ -249,7 +249,7 @@ def main(argv=None):
         "speed": "nominal speed (30/40/50 Hz) used in the model; measured is 0.2-1.3 % lower"},
         "geometry_scan": scan.to_dict(orient="records"), "identifiability": ident,
         "load_ratios": ratios.to_dict(orient="records"), "order_points": orders.to_dict(orient="records"),
-        "fit_wall_s": t_fit, "wall_s": wall}
+        "fit_wall_s": t_fit, "stage_wall_s": wall}
     if left_out:
         loso = []
         for s_out, (r2, _, g2, _) in zip(left_out, fits[1:]):
