@@ -59,8 +59,11 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
     """F(u) = log sum of the squared natural frequencies + log ||C|| (the modal damping
     matrix: the mode shapes) + log mean GMS + log static compression under 10 N m, each parameter at
     nominal x (1 + u): AD = Richardson central differences to 1e-4. The step is 1e-4 (the
-    tip relief's 1e-3: F moves only ~1.6e-5 per unit of u there, and at 1e-4 the mode
-    shapes' round-off, ~1e-14 of ||C||, is 3e-4 of that slope). The GMS table holds cell
+    tip relief's 3e-3: F moves only ~1.6e-5 per unit of u there, and the mode shapes'
+    round-off, ~1e-14 of ||C||, is 3e-4 of that slope at a 1e-4 step; measured at 1e-3, FD
+    was off AD by up to 7.9e-5 with XLA's default CPU emitters and 1.2e-4 with the legacy
+    ones (tests/conftest.py), at 3e-3 by at most 2.4e-5 with either, at 3e-2 by 1.5e-5: the
+    truncation left after Richardson is below that). The GMS table holds cell
     means (`GMSOptions(sampling="cell")`), which move continuously with the contact
     boundaries; a point-sampled table had a kink every ~1/512 of a mesh, where a boundary
     crossed a sample (tests/test_stiffness.py, `test_cell_table_is_smooth_in_the_geometry`).
@@ -89,6 +92,6 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
     f = jax.jit(feature)
     for i, k in enumerate(names):
         e = np.eye(len(names))[i]
-        fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 1e-3 if k.startswith("tip_relief") else 1e-4)
+        fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 3e-3 if k.startswith("tip_relief") else 1e-4)
         assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
         assert abs(fd) > 1e-5, k                         # every parameter moves the features
