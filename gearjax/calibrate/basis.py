@@ -7,6 +7,9 @@ no errors) and one per error term (unit scale, no load), all for the same profil
 draws at every speed (common random numbers: `gearjax.random.draw_keys(seed, range(draws))`).
 Each basis response contains b0, so a combination with load L and error scales s_k is
 y = b0 + sum_k c_k (b_k - b0), i.e. coefficients (1 - sum c, c_1, ...) on (b0, b1, ...).
+b0 and b1 have no profile errors, so they are the same for every draw: each is solved
+once per speed (2 + D x terms solves per speed, not D x (2 + terms)) and its spectrum
+repeated over the draws (`Basis.rows`).
 
 The statistics of a solve are the rFFT spectra X of the basis responses (`Spectra`),
 from which the loss takes what it needs for any linear transmission path H(f) of the
@@ -115,12 +118,14 @@ def _line_amplitudes(Y, lines_pos, lines_neg):
 
 class Basis(eqx.Module):
     """Basis solves of a calibration (a pytree: jitted functions of it are compiled once
-    per structure). shape = (S speeds, D draws, nb basis responses, C channels)."""
+    per structure). shape = (S speeds, D draws, nb basis responses, C channels); the
+    solves are the distinct responses (module doc), rows maps them onto that layout."""
 
     sim: Simulator
-    excitations: tuple                    # per stage, leading axis S * D * nb (basis fastest)
-    speed: jax.Array                      # (S * D * nb,) [rps]
-    load: jax.Array                       # (S * D * nb,) [N m]
+    excitations: tuple                    # per stage, leading axis R: the distinct solves
+    speed: jax.Array                      # (R,) [rps]
+    load: jax.Array                       # (R,) [N m]
+    rows: jax.Array                       # (S * D * nb,) int: the solve of each (speed, draw, basis)
     weights: jax.Array                    # (n_out // 2 + 1,) power weights
     lines_pos: jax.Array                  # (S, max(1, O), n_out // 2 + 1) complex (`line_spectra`)
     lines_neg: jax.Array
@@ -131,12 +136,12 @@ class Basis(eqx.Module):
     @property
     def solves(self) -> int:
         """Single-draw simulations per evaluation of the statistics."""
-        s, d, nb, _ = self.shape
-        return s * d * nb
+        return int(self.speed.shape[0])
 
     def spectra(self, damping):
         """(S, D, nb, C, F) rFFT of the basis responses for the damping group values (k,) (pure)."""
-        return _spectra(self.sim, self.excitations, self.speed, self.load, damping, self.shape, self.n_modes)
+        return _spectra(self.sim, self.excitations, self.speed, self.load, self.rows, damping, self.shape,
+                        self.n_modes)
 
     def wrap(self, X) -> Spectra:
         """The `Spectra` of spectra X of this basis."""
@@ -148,10 +153,10 @@ class Basis(eqx.Module):
         return self.wrap(self.spectra(damping))
 
 
-def _spectra(sim, excitations, speed, load, damping, shape, n_modes):
+def _spectra(sim, excitations, speed, load, rows, damping, shape, n_modes):
     sim = sim.with_damping(zeta_per_mode(damping, n_modes))
-    y = jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)
-    return jnp.fft.rfft(y.reshape(*shape, -1), axis=-1)
+    y = jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)          # (R, C, n)
+    return jnp.fft.rfft(y, axis=-1)[rows].reshape(*shape, -1)
 
 
 # The jitted solves take only what the solves need: problems that differ in their orders,
@@ -160,21 +165,21 @@ _spectra_jit = eqx.filter_jit(_spectra)
 
 
 @eqx.filter_jit
-def _spectra_vjp(sim, excitations, speed, load, damping, shape, n_modes, cotangent):
-    f = lambda d: _spectra(sim, excitations, speed, load, d, shape, n_modes)  # noqa: E731
+def _spectra_vjp(sim, excitations, speed, load, rows, damping, shape, n_modes, cotangent):
+    f = lambda d: _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)  # noqa: E731
     return jax.vjp(f, damping)[1](cotangent)[0]
 
 
 def basis_stats(basis: Basis, damping) -> Spectra:
     """`Basis.stats`, the solves jitted."""
-    return basis.wrap(_spectra_jit(basis.sim, basis.excitations, basis.speed, basis.load, damping, basis.shape,
-                                   basis.n_modes))
+    return basis.wrap(_spectra_jit(basis.sim, basis.excitations, basis.speed, basis.load, basis.rows, damping,
+                                   basis.shape, basis.n_modes))
 
 
 def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
     """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values."""
-    return _spectra_vjp(basis.sim, basis.excitations, basis.speed, basis.load, damping, basis.shape, basis.n_modes,
-                        cotangent.X)
+    return _spectra_vjp(basis.sim, basis.excitations, basis.speed, basis.load, basis.rows, damping, basis.shape,
+                        basis.n_modes, cotangent.X)
 
 
 def _unit_scales(split_terms: bool) -> tuple:
@@ -193,19 +198,26 @@ def build_basis(sim: Simulator, speeds, spec, draws: int, seed: int, split_terms
     keys = draw_keys(seed, np.arange(draws))
     terms = [sim.draw_excitations(keys, dataclasses.replace(spec, scale_f_Ha=a, scale_f_f=b, scale_random=c))
              for a, b, c in _unit_scales(split_terms)]
-    zero = tuple(e.scaled(0.0) for e in terms[0])
-    per_basis = [zero, zero] + terms                               # b0, b1, error terms
-    nb, S = len(per_basis), len(speeds)
+    T, S = len(terms), len(speeds)
+    nb = 2 + T                                                      # b0, b1, error terms
+    one = lambda e, d: jax.tree_util.tree_map(lambda a: a[d:d + 1], e)  # noqa: E731   draw d, kept as an axis
+    # the distinct solves of a speed: b0 and b1 (no errors: any draw's zero excitation), then
+    # each draw's error terms (draw-major); the same at every speed
+    solves = [[one(e.scaled(0.0), 0) for e in terms[0]]] * 2 + [[one(e, d) for e in terms[t]]
+                                                               for d in range(draws) for t in range(T)]
+    R = len(solves)
 
-    def stack(*leaves):                                            # (D, ...) x nb -> (S * D * nb, ...)
-        a = jnp.stack(leaves, axis=1)
-        return jnp.broadcast_to(a[None], (S,) + a.shape).reshape((S * draws * nb,) + a.shape[2:])
+    def stack(*leaves):                                            # R x (1, ...) -> (S * R, ...)
+        a = jnp.concatenate(leaves, axis=0)
+        return jnp.broadcast_to(a[None], (S,) + a.shape).reshape((S * R,) + a.shape[1:])
 
-    exc = tuple(jax.tree_util.tree_map(stack, *[b[j] for b in per_basis]) for j in range(len(terms[0])))
-    load = np.array([0.0, 1.0] + [0.0] * (nb - 2))
+    exc = tuple(jax.tree_util.tree_map(stack, *[b[j] for b in solves]) for j in range(len(terms[0])))
+    load = np.array([0.0, 1.0] + [0.0] * (R - 2))
+    rows = np.array([s * R + (a if a < 2 else 2 + d * T + a - 2) for s in range(S) for d in range(draws)
+                     for a in range(nb)])
     lp, lm = line_spectra(order_projections(speeds, orders, sim.n_out, sim.fs_hz))
-    return Basis(sim=sim, excitations=exc, speed=jnp.repeat(jnp.asarray(speeds, jnp.float64), draws * nb),
-                 load=jnp.tile(jnp.asarray(load), S * draws),
+    return Basis(sim=sim, excitations=exc, speed=jnp.repeat(jnp.asarray(speeds, jnp.float64), R),
+                 load=jnp.tile(jnp.asarray(load), S), rows=jnp.asarray(rows),
                  weights=jnp.asarray(power_weights(sim.n_out, sim.fs_hz, band_hz)),
                  lines_pos=jnp.asarray(lp), lines_neg=jnp.asarray(lm),
                  freq_hz=jnp.asarray(np.fft.rfftfreq(sim.n_out, 1.0 / sim.fs_hz)),

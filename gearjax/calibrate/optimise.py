@@ -4,10 +4,11 @@
 - "lbfgs": optax.lbfgs jointly (Nocedal & Wright, Numerical Optimization, Alg. 7.5);
 - "profile": variable projection (Golub & Pereyra, SIAM J. Numer. Anal. 10 (1973)): the
   parameters other than damping are solved by optax.lbfgs for each damping value at no
-  solve cost (they only combine the basis statistics), and the damping by BFGS with
-  backtracking (Armijo) on the profiled loss, whose gradient is the partial derivative
-  at the inner optimum (envelope theorem) through a VJP of the basis; the first step is
-  0.3 in u and, where the loss shows no positive curvature, accepted steps double.
+  solve cost (they only combine the basis statistics), and the damping by projected BFGS
+  with backtracking (Armijo) on the profiled loss in the bounded coordinate (the fraction
+  of the log-range, `run_profile`), whose gradient is the partial derivative at the
+  inner optimum (envelope theorem) through a VJP of the basis; the first step is 0.3 in
+  u and, where the loss shows no positive curvature, accepted steps double.
 
 Each returns (u, iterations, converged) and appends the loss per iteration to `history`.
 """
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .loss import Objective, objective_value_and_grad
+from .parameters import ON_BOUND
 from .problem import CalibrationProblem
 
 __all__ = ["run_joint", "run_profile"]
@@ -104,8 +106,9 @@ def _inner(objective: Objective, u_full, st, free_idx: tuple, iters: int = 100):
 
 
 class _Profiled:
-    """The profiled loss of the damping entries (value, gradient, inner optimum); keeps
-    the inner optimum as the next warm start and the evaluations of the current run."""
+    """The profiled loss of the damping entries: value (basis solves and the inner
+    optimum) and, on demand, its gradient (the VJP of the solves: twice their cost);
+    keeps the inner optimum as the next warm start."""
 
     def __init__(self, prob: CalibrationProblem, u):
         self.prob, self.u = prob, u
@@ -113,67 +116,100 @@ class _Profiled:
         self.others = tuple(i for i in range(len(prob.names)) if i not in prob.params.index("damping"))
         self.seen: dict = {}
 
-    def __call__(self, ud):
-        key = tuple(np.round(np.asarray(ud), 12))
+    def _key(self, ud):
+        return tuple(np.round(np.asarray(ud), 12))
+
+    def value(self, ud):
+        """(profiled loss, inner optimum u) at the damping entries ud (unconstrained)."""
+        key = self._key(ud)
         if key not in self.seen:
             u = self.u.at[self.di].set(ud)
             uf, val, gst, gu = _inner(self.prob.objective, u, self.prob.gram(u), self.others)
-            gd = (self.prob.gram_vjp(uf, gst) + gu)[self.di]
             self.u = uf
-            self.seen[key] = (float(val), gd, uf)
-        return self.seen[key]
+            self.seen[key] = [float(val), uf, gst, gu, None]
+        val, uf = self.seen[key][:2]
+        return val, uf
+
+    def grad(self, ud):
+        """d profiled loss / d ud (envelope theorem: the partial derivative at the inner optimum)."""
+        self.value(ud)
+        e = self.seen[self._key(ud)]
+        if e[4] is None:
+            e[4] = (self.prob.gram_vjp(e[1], e[2]) + e[3])[self.di]
+        return e[4]
+
+
+# The damping search's box in p = sigmoid(u), the fraction of the log-range (parameters
+# module): inside ON_BOUND of a bound, so that the end point counts as on it.
+_P_EDGE = 0.5 * ON_BOUND
+# Steps shorter than this in p end the search: 1e-4 of the log-range is a relative change
+# of the damping of 2.3e-4 for the range 0.01-0.1, far inside its uncertainty.
+_P_TOL = 1e-4
 
 
 def run_profile(prob: CalibrationProblem, u, history: list):
-    """Variable projection: outer BFGS over damping, inner L-BFGS (no solves) over the rest."""
+    """Variable projection: outer projected BFGS over the damping (in p = sigmoid(u), the
+    fraction of each damping's log-range, on the box [_P_EDGE, 1 - _P_EDGE]: a bound is
+    reached in one step, not approached along the sigmoid), inner L-BFGS (no solves) over
+    the rest. Projected quasi-Newton with an active set and backtracking along the
+    projection arc (Bertsekas, SIAM J. Control Optim. 20 (1982); Nocedal & Wright Sec. 16.7):
+    an entry on a bound with its gradient pushing outwards is held; the rest take the BFGS
+    step, the first 0.3 in u. Gradients (twice the solves of a value) are computed
+    only at accepted points."""
     cfg = prob.config
     f = _Profiled(prob, u)
     if not prob.params.index("damping"):
-        val, _, uf = f(jnp.zeros(0))
+        val, uf = f.value(jnp.zeros(0))
         history.append(val)
         return uf, 1, True
-    ud = u[f.di]
-    val, g, uf = f(ud)
+    logit = lambda q: jnp.log(q) - jnp.log1p(-q)                 # noqa: E731
+    p = jnp.clip(jax.nn.sigmoid(u[f.di]), _P_EDGE, 1 - _P_EDGE)
+    val, uf = f.value(logit(p))
+    gp = f.grad(logit(p)) / (p * (1 - p))                        # d loss / d p
     history.append(val)
-    k = ud.shape[0]
-    Hinv = jnp.eye(k) * (0.3 / max(float(jnp.max(jnp.abs(g))), 1e-12))      # a first step of 0.3 in u
+    k = p.shape[0]
+    # a first step of 0.3 in u (the profiled loss can be multimodal in the damping: a long
+    # first step may land in another basin than the start's)
+    Hinv = jnp.eye(k) * (0.3 * float(jnp.min(p * (1 - p))) / max(float(jnp.max(jnp.abs(gp))), 1e-12))
     it, conv = 0, False
     with _Bar(cfg.progress, cfg.max_iter) as bar:
         for it in range(1, cfg.max_iter + 1):
-            step = jnp.clip(-Hinv @ g, -1.0, 1.0)
-            t = 1.0
-            for _ in range(8):                                  # backtracking (Armijo)
-                v2, g2, uf2 = f(ud + t * step)
-                if v2 <= val + 1e-4 * t * float(g @ step):
-                    break
-                t *= 0.5
-            s, yv = t * step, g2 - g
-            if float(s @ yv) > 1e-16:                           # BFGS update of the inverse Hessian
-                rho, eye = 1.0 / float(s @ yv), jnp.eye(k)
-                Hinv = (eye - rho * jnp.outer(s, yv)) @ Hinv @ (eye - rho * jnp.outer(yv, s)) + rho * jnp.outer(s, s)
-            elif t == 1.0:                                      # no positive curvature: longer steps
-                Hinv = 2.0 * Hinv
-            rel = (val - v2) / max(abs(val), 1e-300)
-            if v2 < val:
-                ud, val, g, uf = ud + s, v2, g2, uf2
-            history.append(val)
-            bar.update(it, val)
-            if (0 <= rel < cfg.tol * 1e3 and it > 1) or float(jnp.max(jnp.abs(g))) < 1e-7 or (v2 >= val and t < 0.01):
+            held = ((p <= _P_EDGE) & (gp > 0)) | ((p >= 1 - _P_EDGE) & (gp < 0))
+            if bool(jnp.all(held)):
                 conv = True
                 break
-            if _held_by_bounds(prob, ud, g):
+            free = (~held).astype(jnp.float64)
+            H = Hinv * jnp.outer(free, free)                     # the free entries' block
+            step = jnp.clip(-H @ gp, -0.5, 0.5)
+            t, v2 = 1.0, np.inf
+            for _ in range(8):                                   # Armijo along the projection arc
+                p2 = jnp.clip(p + t * step, _P_EDGE, 1 - _P_EDGE)
+                if float(jnp.max(jnp.abs(p2 - p))) < _P_TOL:
+                    break
+                v2, uf2 = f.value(logit(p2))
+                if v2 <= val + 1e-4 * float(gp @ (p2 - p)):
+                    break
+                t *= 0.5
+            if not v2 < val:                                     # no decrease along the arc: done
+                conv = True
+                break
+            rel = (val - v2) / max(abs(val), 1e-300)
+            if rel < cfg.tol * 1e3 and it > 1:                   # converged: no gradient needed
+                p, val, uf = p2, v2, uf2
+                history.append(val)
+                conv = True
+                break
+            g2 = f.grad(logit(p2)) / (p2 * (1 - p2))
+            s, yv = (p2 - p) * free, (g2 - gp) * free
+            if float(s @ yv) > 1e-16:                            # BFGS update of the inverse Hessian
+                rho, eye = 1.0 / float(s @ yv), jnp.eye(k)
+                Hinv = (eye - rho * jnp.outer(s, yv)) @ Hinv @ (eye - rho * jnp.outer(yv, s)) + rho * jnp.outer(s, s)
+            elif t == 1.0:                                       # no positive curvature: longer steps
+                Hinv = 2.0 * Hinv
+            p, val, gp, uf = p2, v2, g2, uf2
+            history.append(val)
+            bar.update(it, val)
+            if float(jnp.max(jnp.abs(gp * p * (1 - p)))) < 1e-7:
                 conv = True
                 break
     return uf, it, conv
-
-
-def _held_by_bounds(prob: CalibrationProblem, ud, g) -> bool:
-    """Every damping entry (unconstrained ud, profiled gradient g) on a bound
-    (`Parameters.on_bounds`), the gradient pushing it outwards (u grows towards the upper
-    bound: g < 0 there, g > 0 at the lower one)."""
-    par = prob.params
-    i = jnp.asarray(par.index("damping"))
-    x = np.asarray(par.to_x(jnp.asarray(prob.u0).at[i].set(ud)))
-    upper = np.asarray(ud) > 0                                  # the sigmoid's upper half
-    outward = np.where(upper, np.asarray(g) < 0, np.asarray(g) > 0)
-    return bool(np.all(par.on_bounds(x)[np.asarray(i)] & outward))
