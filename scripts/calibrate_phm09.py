@@ -107,7 +107,10 @@ def fit_all(problems: list, cfg: CalibrationConfig, grid: list, tags: list, log=
     damping-profiled fit from there. The scans share the first problem's solves (a subset's
     statistics are the first problem's at its speeds, `scan_geometry(subsets=...)`: the same
     numbers its own solves would give, no data of the left-out speed enter). Returns
-    ([(result, scan table, geometry, problem) per problem], wall times [s])."""
+    ([(result, scan table, geometry, problem) per problem], wall times [s]). The damping-profiled
+    fit restarts its inner fit from every pair of path starts where its descent ends, and goes
+    on from a better optimum (`calibrate(starts=...)`): the path's frequencies are multimodal,
+    and the basin the pairs pick at the start damping need not be the best at the fitted one."""
     t0 = time.perf_counter()
     scans = scan_geometry(problems[0], grid, starts=path_starts(cfg, pairs=False), subsets=problems[1:])
     scans = scans if len(problems) > 1 else [scans]
@@ -134,7 +137,7 @@ def fit_all(problems: list, cfg: CalibrationConfig, grid: list, tags: list, log=
     out = []
     for tag, (sc, _, _), g, (p, u) in zip(tags, scans, geoms, best):
         t1 = time.perf_counter()
-        res = calibrate(None, problem=p, u0=u)
+        res = calibrate(None, problem=p, u0=u, starts=path_starts(cfg, pairs=True) if "path" in cfg.free else None)
         wall["damping_s"].append(time.perf_counter() - t1)
         log(f"{tag}  damping-profiled fit: {res.iterations} iterations, {res.n_solves} solves, "
             f"{time.perf_counter() - t1:.1f} s")

@@ -1,16 +1,18 @@
 """How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1).
 
 Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
-       [--points 9] [--configs default,refined] [--grade 7]
+       [--points 9] [--configs default,refined] [--grade 7] [--channel mesh_force_0] [--fd-steps 1e-4,1e-3]
 
 khk with tip relief, ideal gears (--grade G: 2 DIN G draws, their excitation traced by
-`geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m, the vertical acceleration's RMS over 0.01 s
-at 40 kHz after 0.01 s of settling (`Simulator(phase="nominal")`). Each geometry parameter p
+`geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m, the RMS (standard
+deviation) of a channel (--channel: default the vertical acceleration; "mesh_force_0" the
+mesh force, "dte_0" the transmission error) over 0.01 s at 40 kHz after 0.01 s of settling
+(`Simulator(phase="nominal")`). Each geometry parameter p
 is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a sweep of u over
 [-w, w]. Printed per discretisation and parameter:
 
 - ad: d RMS / d u at u = 0 by forward-mode AD (`Simulator(adjoint=diffrax.ForwardMode())`);
-- fd_1e-4: Richardson central differences at 1e-4 (tests/_fd.py's rule);
+- fd_<h>: Richardson central differences at each step h of --fd-steps (tests/_fd.py's rule);
 - slope: the linear coefficient of a least-squares quadratic over the sweep (the
   derivative of the model smoothed over the sweep's width);
 - rough: the sweep's RMS residual from that quadratic, relative to |slope| w.
@@ -42,7 +44,8 @@ def _richardson(fn, h):
     return (4 * cd(h / 2) - cd(h)) / 3
 
 
-def sweep(config: str, params, half_width: float, points: int, grade=None) -> list[dict]:
+def sweep(config: str, params, half_width: float, points: int, grade=None, channel: str = "vertical",
+          fd_steps=(1e-4,)) -> list[dict]:
     import diffrax
     import jax
     import jax.numpy as jnp
@@ -54,7 +57,7 @@ def sweep(config: str, params, half_width: float, points: int, grade=None) -> li
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
-    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("vertical",), phase="nominal",
+    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=(channel,), phase="nominal",
                     adjoint=diffrax.ForwardMode(), **CONFIGS[config])
 
     keys = draw_keys(3, np.arange(2))
@@ -72,13 +75,16 @@ def sweep(config: str, params, half_width: float, points: int, grade=None) -> li
     for name in params:
         f = jax.jit(lambda u, n=name: rms(n, u))
         ad = float(jax.jit(lambda u, n=name: jax.jvp(lambda x: rms(n, x), (u,), (1.0,))[1])(0.0))
-        fd = _richardson(lambda d: float(f(d)), 1e-4)
-        vals = np.array([float(f(u)) for u in us])
-        c2, c1, c0 = np.polyfit(us, vals, 2)
-        resid = vals - np.polyval([c2, c1, c0], us)
-        rows.append({"config": config, "grade": grade, "param": name, "rms_g": float(f(0.0)), "ad": ad, "fd_1e-4": fd,
-                     "slope": float(c1), "ad/slope": ad / float(c1),
-                     "rough": float(np.sqrt(np.mean(resid ** 2)) / (abs(c1) * half_width))})
+        fd = {f"fd_{h:g}": _richardson(lambda d: float(f(d)), h) for h in fd_steps}
+        row = {"config": config, "channel": channel, "grade": grade, "param": name, "rms": float(f(0.0)), "ad": ad,
+               **fd, **{f"|ad-fd_{h:g}|/|ad|": abs(ad - fd[f"fd_{h:g}"]) / abs(ad) for h in fd_steps}}
+        if points > 0:
+            vals = np.array([float(f(u)) for u in us])
+            c2, c1, c0 = np.polyfit(us, vals, 2)
+            resid = vals - np.polyval([c2, c1, c0], us)
+            row.update({"slope": float(c1), "ad/slope": ad / float(c1),
+                        "rough": float(np.sqrt(np.mean(resid ** 2)) / (abs(c1) * half_width))})
+        rows.append(row)
     return rows
 
 
@@ -88,7 +94,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--params", default="module_mm,helix_angle_deg,face_width_mm,pressure_angle_deg")
     ap.add_argument("--half-width", type=float, default=2e-3)
-    ap.add_argument("--points", type=int, default=9)
+    ap.add_argument("--points", type=int, default=9, help="sweep points (0: no sweep)")
+    ap.add_argument("--channel", default="vertical", help="the channel whose RMS is differentiated")
+    ap.add_argument("--fd-steps", default="1e-4", help="relative FD steps (comma separated)")
     ap.add_argument("--configs", default="default,refined")
     ap.add_argument("--grade", type=int, default=None, help="2 draws of this DIN 3962 grade (default: ideal gears)")
     a = ap.parse_args(argv)
@@ -109,8 +117,9 @@ def main(argv=None) -> int:
             ProfileErrorSpec(grade=a.grade)
         except ValueError as e:
             ap.error(f"--grade: {e}")
-    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade)]
-    report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points,
+    steps = tuple(float(h) for h in a.fd_steps.split(","))
+    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade, a.channel, steps)]
+    report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points, "channel": a.channel,
                                         "configs": {c: CONFIGS[c] for c in configs}})
     return 0
 

@@ -159,3 +159,26 @@ def test_path_bad_input(synthetic):
         calibrated_model({**fit, "path": {"vertical": {"freq_hz": 900.0}}})
     with pytest.raises(ValueError, match="zeta"):
         calibrated_model({**fit, "path": {"vertical": {"freq_hz": 900.0, "zeta": -0.1, "gain": 1.0}}})
+
+
+def test_restarts_leave_a_wrong_basin_of_the_path_frequency(synthetic):
+    """Started at 2800 Hz on both channels (truth 900 / 1400 Hz), the fit stays in that
+    basin; with starts at 500 / 1200 / 2800 Hz per channel (every pair: `calibrate(starts=)`
+    restarts the inner fit from each where the descent ends) it finds the truth."""
+    prob, meas = synthetic
+    names = list(prob.names)
+    x0 = np.array([{"path_hz_vertical": 2800.0, "path_hz_horizontal": 2800.0}.get(n, prob.params.x0[i])
+                   for i, n in enumerate(names)])
+    u0 = prob.to_u(x0)
+    stuck = calibrate(meas, problem=prob, u0=u0)
+    assert stuck.loss > 1e-3 and stuck.values["path_hz_vertical"] > 1500.0
+    grid = (500.0, 1200.0, 2800.0)
+    starts = [{"path_hz_vertical": a, "path_hz_horizontal": b} for a in grid for b in grid]
+    res = calibrate(meas, problem=prob, u0=u0, starts=starts)
+    assert res.loss < 1e-10
+    for n in names:
+        assert res.values[n] == pytest.approx(TRUTH[n], rel=1e-3), n
+    with pytest.raises(ValueError, match="starts: 'nope' is not a free parameter"):
+        calibrate(meas, problem=prob, starts=[{"nope": 1.0}])
+    with pytest.raises(ValueError, match="starts: path_hz_vertical = 5000 is outside its bounds"):
+        calibrate(meas, problem=prob, starts=[{"path_hz_vertical": 5000.0}])

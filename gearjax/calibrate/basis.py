@@ -83,17 +83,23 @@ class Spectra(eqx.Module):
     freq_hz: jax.Array
     n_samples: int = eqx.field(static=True)
 
-    def moments(self, c, speed_index, H=None):
+    def moments(self, c, speed_index, H=None, orders=None):
         """Band power (P, D, C) and complex order amplitudes (P, D, C, O) of the combinations
-        c (P, nb) at the points' speeds (P,) through the path H (C, F) (None: H = 1)."""
+        c (P, nb) at the points' speeds (P,) through the path H (C, F) (None: H = 1);
+        orders: positions of the orders to compute (default all; () none: amplitudes None)."""
         Y = jnp.einsum("pa,pdacf->pdcf", c.astype(jnp.complex128), self.X[speed_index])
         if H is not None:
             if self.n_samples % 2 == 0:                                 # a real signal's Nyquist bin
                 H = H.at[:, -1].set(jnp.real(H[:, -1]))
             Y = Y * H[None, None]
         power = jnp.einsum("pdcf,f->pdc", jnp.abs(Y) ** 2, self.weights)
-        return power, _line_amplitudes(Y, self.lines_pos[speed_index][:, None, None],
-                                       self.lines_neg[speed_index][:, None, None])
+        lp, lm = self.lines_pos[speed_index], self.lines_neg[speed_index]
+        if orders is not None:
+            if not orders:
+                return power, None
+            o = jnp.asarray(orders, dtype=int)
+            lp, lm = lp[:, o], lm[:, o]
+        return power, _line_amplitudes(Y, lp[:, None, None], lm[:, None, None])
 
     def at_speeds(self, index) -> "Spectra":
         """The statistics at the speeds `index` (positions along S): what a basis of only

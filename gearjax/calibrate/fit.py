@@ -17,20 +17,30 @@ __all__ = ["calibrate"]
 
 
 def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
-              problem: Optional[CalibrationProblem] = None, u0=None) -> CalibrationResult:
+              problem: Optional[CalibrationProblem] = None, u0=None, starts=None) -> CalibrationResult:
     """Fit the free parameters of `config` to the measured table (path or DataFrame), or
     of a prepared `problem` (its config and targets; `measured` is then not read); u0:
     the unconstrained start (order `problem.names`; default the config's start), e.g. the
-    best point of `scan_geometry`."""
+    best point of `scan_geometry`. starts (method "profile"): dicts of parameter values
+    (name -> value) replacing those of u0; at the damping where the descent ends the
+    inner fit is restarted from each, and the descent resumes from a lower optimum
+    (`optimise.run_profile`; no solves: for a multimodal parameter such as a path's
+    resonance frequency)."""
     t0 = time.perf_counter()
     prob = problem if problem is not None else CalibrationProblem(measured, config)
     cfg = prob.config
     prob.n_solves = 0
     history: list = []
-    run = run_profile if cfg.method == "profile" else run_joint
     if u0 is not None and np.shape(u0) != (len(prob.names),):
         raise ValueError(f"u0 has shape {np.shape(u0)}, expected ({len(prob.names)},) (one per free parameter)")
-    u, it, conv = run(prob, jnp.asarray(prob.u0 if u0 is None else u0, jnp.float64), history)
+    u = jnp.asarray(prob.u0 if u0 is None else u0, jnp.float64)
+    if starts and cfg.method != "profile":
+        raise ValueError(f"starts: only method = 'profile' restarts its inner fit; method is {cfg.method!r}")
+    if cfg.method == "profile":
+        us = prob.start_points(u, starts) if starts else ()
+        u, it, conv = run_profile(prob, u, history, us)
+    else:
+        u, it, conv = run_joint(prob, u, history)
     gn = gauss_newton(prob, u)
     x = np.asarray(prob.to_x(u))
     c, _ = prob.objective.coefficients(prob.params.values(u))

@@ -110,12 +110,15 @@ class Objective(eqx.Module):
         """log RMS (P, C) and log order amplitudes (P, C, O) of the points."""
         return self.predictions_x(self.params.to_x(u), st)
 
-    def predictions_x(self, x, st: Spectra):
-        """`predictions` of the parameter values x (order `params.names`) themselves."""
+    def predictions_x(self, x, st: Spectra, orders=None):
+        """`predictions` of the parameter values x (order `params.names`) themselves;
+        orders: positions of the orders to predict (default all; (): log_amp None)."""
         v = {n: x[i] for i, n in enumerate(self.params.names)}
         c, g = self.coefficients(v)
-        pw, amp = st.moments(c, jnp.asarray(self.point_speed), self.path(v, st.freq_hz))
+        pw, amp = st.moments(c, jnp.asarray(self.point_speed), self.path(v, st.freq_hz), orders)
         log_rms = 0.5 * jnp.log(g[None] ** 2 * pw.mean(axis=1) + self.noise(v)[None] ** 2)
+        if amp is None:
+            return log_rms, None
         log_amp = 0.5 * jnp.log((jnp.abs(amp) ** 2).mean(axis=1) + 1e-300) + jnp.log(g)[None, :, None]
         return log_rms, log_amp
 
@@ -123,20 +126,27 @@ class Objective(eqx.Module):
         """Residuals: log-RMS ones (model - measured), then the weighted order ones."""
         return self.residuals_x(self.params.to_x(u), st)
 
-    def residuals_x(self, x, st: Spectra):
+    def residuals_x(self, x, st: Spectra, fitted_only: bool = False):
         """`residuals` of the parameter values x themselves (smooth where x sits on a bound,
-        where the sigmoid-log map of u is singular)."""
-        lr, la = self.predictions_x(x, st)
-        r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
-        if not self.amp_index:
-            return r
+        where the sigmoid-log map of u is singular); fitted_only: without the order
+        residuals of weight 0 (they add nothing to the loss), whose orders are then not
+        computed."""
         n_o = len(self.order_weight)
-        w = np.sqrt(np.array([self.order_weight[i % n_o] for i in self.amp_index]) * self.n_rms / len(self.amp_index))
-        ra = la.reshape(-1)[jnp.asarray(self.amp_index)] - self.log_amp
+        orders = tuple(o for o in range(n_o) if self.order_weight[o] > 0) if fitted_only else tuple(range(n_o))
+        lr, la = self.predictions_x(x, st, orders if self.amp_index else ())
+        r = lr.ravel()[jnp.asarray(self.rms_index, dtype=int)] - self.log_rms
+        keep = [k for k, i in enumerate(self.amp_index) if i % n_o in orders]
+        if not keep:
+            return r
+        idx = [self.amp_index[k] for k in keep]
+        w = np.sqrt(np.array([self.order_weight[i % n_o] for i in idx]) * self.n_rms / len(self.amp_index))
+        pos = np.array([(i // n_o) * len(orders) + orders.index(i % n_o) for i in idx])      # in (P, C, orders)
+        ra = la.reshape(-1)[jnp.asarray(pos)] - self.log_amp[jnp.asarray(keep)]
         return jnp.concatenate([r, w * ra])
 
     def loss(self, u, st: Spectra):
-        r = self.residuals(u, st)
+        """Sum of squared residuals / the number of RMS targets (orders of weight 0 not computed)."""
+        r = self.residuals_x(self.params.to_x(u), st, fitted_only=True)
         return jnp.sum(r ** 2) / self.n_rms
 
 

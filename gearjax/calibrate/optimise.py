@@ -123,20 +123,41 @@ class _Profiled:
         """(profiled loss, inner optimum u) at the damping entries ud (unconstrained)."""
         key = self._key(ud)
         if key not in self.seen:
-            u = self.u.at[self.di].set(ud)
-            uf, val, gst, gu = _inner(self.prob.objective, u, self.prob.gram(u), self.others)
-            self.u = uf
-            self.seen[key] = [float(val), uf, gst, gu, None]
-        val, uf = self.seen[key][:2]
-        return val, uf
+            st = self.prob.gram(self.u.at[self.di].set(ud))
+            self.seen[key] = {"st": st}
+            self._minimise(key, self.u.at[self.di].set(ud))
+        e = self.seen[key]
+        return e["val"], e["u"]
+
+    def _minimise(self, key, u) -> bool:
+        """The inner minimisation from u at the cached statistics of `key`; kept (and the
+        gradient reset) where it is the first or lower. True where it was."""
+        e = self.seen[key]
+        uf, val, gst, gu = _inner(self.prob.objective, u, e["st"], self.others)
+        if "val" in e and not float(val) < e["val"]:
+            return False
+        e.update(val=float(val), u=uf, gst=gst, gu=gu, grad=None)
+        self.u = uf
+        return True
+
+    def restart(self, ud, starts) -> bool:
+        """The inner minimisation at ud again from each of `starts` (full u vectors; their
+        damping entries replaced by ud): True where one found a lower profiled loss (kept)."""
+        self.value(ud)
+        key = self._key(ud)
+        better = False
+        for s0 in starts:
+            better |= self._minimise(key, jnp.asarray(s0).at[self.di].set(ud))
+        self.u = self.seen[key]["u"]
+        return better
 
     def grad(self, ud):
         """d profiled loss / d ud (envelope theorem: the partial derivative at the inner optimum)."""
         self.value(ud)
         e = self.seen[self._key(ud)]
-        if e[4] is None:
-            e[4] = (self.prob.gram_vjp(e[1], e[2]) + e[3])[self.di]
-        return e[4]
+        if e["grad"] is None:
+            e["grad"] = (self.prob.gram_vjp(e["u"], e["gst"]) + e["gu"])[self.di]
+        return e["grad"]
 
 
 # The damping search's box in p = sigmoid(u), the fraction of the log-range (parameters
@@ -145,26 +166,45 @@ _P_EDGE = 0.5 * ON_BOUND
 # Steps shorter than this in p end the search: 1e-4 of the log-range is a relative change
 # of the damping of 2.3e-4 for the range 0.01-0.1, far inside its uncertainty.
 _P_TOL = 1e-4
+# Descents after a restart of the inner minimisation found a lower loss (`run_profile`).
+_MAX_RESTARTS = 3
 
 
-def run_profile(prob: CalibrationProblem, u, history: list):
-    """Variable projection: outer projected BFGS over the damping (in p = sigmoid(u), the
-    fraction of each damping's log-range, on the box [_P_EDGE, 1 - _P_EDGE]: a bound is
-    reached in one step, not approached along the sigmoid), inner L-BFGS (no solves) over
-    the rest. Projected quasi-Newton with an active set and backtracking along the
-    projection arc (Bertsekas, SIAM J. Control Optim. 20 (1982); Nocedal & Wright Sec. 16.7):
-    an entry on a bound with its gradient pushing outwards is held; the rest take the BFGS
-    step, the first 0.3 in u. Gradients (twice the solves of a value) are computed
-    only at accepted points."""
-    cfg = prob.config
+def run_profile(prob: CalibrationProblem, u, history: list, starts=()):
+    """Variable projection: outer projected BFGS over the damping (`_descend`), inner
+    L-BFGS (no solves) over the rest. starts: full u vectors; at the damping where the
+    descent ends, the inner minimisation is run again from each of them (their damping
+    entries replaced; no solves), and where one gives a lower loss the descent resumes from
+    it (at most _MAX_RESTARTS times): the inner problem can be multimodal (a path's
+    resonance frequency), and the descent's warm starts keep the basin of its start."""
     f = _Profiled(prob, u)
-    if not prob.params.index("damping"):
-        val, uf = f.value(jnp.zeros(0))
-        history.append(val)
-        return uf, 1, True
     logit = lambda q: jnp.log(q) - jnp.log1p(-q)                 # noqa: E731
     p = jnp.clip(jax.nn.sigmoid(u[f.di]), _P_EDGE, 1 - _P_EDGE)
-    val, uf = f.value(logit(p))
+    its, conv = 0, True
+    for _ in range(_MAX_RESTARTS + 1):
+        if prob.params.index("damping"):
+            p, it, conv = _descend(prob, f, p, history)
+            its += it
+        else:
+            history.append(f.value(logit(p))[0])
+            its = 1
+        if not (starts and f.restart(logit(p), starts)):
+            break
+        history.append(f.value(logit(p))[0])
+    return f.value(logit(p))[1], its, conv
+
+
+def _descend(prob: CalibrationProblem, f: _Profiled, p, history: list):
+    """Projected BFGS over the damping in p = sigmoid(u), the fraction of each damping's
+    log-range, on the box [_P_EDGE, 1 - _P_EDGE] (a bound is reached in one step, not
+    approached along the sigmoid), with an active set and backtracking along the
+    projection arc (Bertsekas, SIAM J. Control Optim. 20 (1982); Nocedal & Wright Sec. 16.7):
+    an entry on a bound with its gradient pushing outwards is held; the rest take the BFGS
+    step, the first 0.3 in u. Gradients (twice the solves of a value) are computed only at
+    accepted points. Returns (p, iterations, converged)."""
+    cfg = prob.config
+    logit = lambda q: jnp.log(q) - jnp.log1p(-q)                 # noqa: E731
+    val, _ = f.value(logit(p))
     gp = f.grad(logit(p)) / (p * (1 - p))                        # d loss / d p
     history.append(val)
     k = p.shape[0]
@@ -186,7 +226,7 @@ def run_profile(prob: CalibrationProblem, u, history: list):
                 p2 = jnp.clip(p + t * step, _P_EDGE, 1 - _P_EDGE)
                 if float(jnp.max(jnp.abs(p2 - p))) < _P_TOL:
                     break
-                v2, uf2 = f.value(logit(p2))
+                v2, _ = f.value(logit(p2))
                 if v2 <= val + 1e-4 * float(gp @ (p2 - p)):
                     break
                 t *= 0.5
@@ -195,7 +235,7 @@ def run_profile(prob: CalibrationProblem, u, history: list):
                 break
             rel = (val - v2) / max(abs(val), 1e-300)
             if rel < cfg.tol * 1e3 and it > 1:                   # converged: no gradient needed
-                p, val, uf = p2, v2, uf2
+                p, val = p2, v2
                 history.append(val)
                 conv = True
                 break
@@ -206,10 +246,10 @@ def run_profile(prob: CalibrationProblem, u, history: list):
                 Hinv = (eye - rho * jnp.outer(s, yv)) @ Hinv @ (eye - rho * jnp.outer(yv, s)) + rho * jnp.outer(s, s)
             elif t == 1.0:                                       # no positive curvature: longer steps
                 Hinv = 2.0 * Hinv
-            p, val, gp, uf = p2, v2, g2, uf2
+            p, val, gp = p2, v2, g2
             history.append(val)
             bar.update(it, val)
             if float(jnp.max(jnp.abs(gp * p * (1 - p)))) < 1e-7:
                 conv = True
                 break
-    return uf, it, conv
+    return p, it, conv

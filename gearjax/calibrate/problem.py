@@ -16,6 +16,7 @@ from typing import Optional
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .basis import basis_stats, basis_stats_vjp, build_basis
 from .config import CalibrationConfig, train_for
@@ -119,6 +120,23 @@ class CalibrationProblem:
 
     def to_u(self, x):
         return self.params.to_u(x)
+
+    def start_points(self, u, starts) -> list:
+        """The u of each start (dicts name -> value replacing those of u; None or []: u
+        itself), checked against the free parameters and their bounds."""
+        x = np.asarray(self.to_x(u))
+        us = []
+        for s in starts or [{}]:
+            bad = sorted(set(s) - set(self.names))
+            if bad:
+                raise ValueError(f"starts: {bad[0]!r} is not a free parameter; free: {', '.join(self.names)}")
+            for n, v in s.items():
+                i = self.names.index(n)
+                if not self.params.lo[i] < v < self.params.hi[i]:
+                    raise ValueError(f"starts: {n} = {v:g} is outside its bounds ({self.params.lo[i]:g}, "
+                                     f"{self.params.hi[i]:g})")
+            us.append(self.to_u(np.array([s.get(n, x[i]) for i, n in enumerate(self.names)])))
+        return us
 
     def to_x(self, u):
         return self.params.to_x(u)

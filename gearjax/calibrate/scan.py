@@ -34,23 +34,6 @@ def geometry_grid(**axes) -> list:
     return [dict(zip(names, (float(v) for v in vals))) for vals in itertools.product(*(axes[n] for n in names))]
 
 
-def _start_points(problem: CalibrationProblem, u, starts) -> list:
-    """The u of each start (dicts name -> value replacing those of u), checked."""
-    x = np.asarray(problem.to_x(u))
-    us = []
-    for s in starts or [{}]:
-        bad = sorted(set(s) - set(problem.names))
-        if bad:
-            raise ValueError(f"starts: {bad[0]!r} is not a free parameter; free: {', '.join(problem.names)}")
-        for n, v in s.items():
-            i = problem.names.index(n)
-            if not problem.params.lo[i] < v < problem.params.hi[i]:
-                raise ValueError(f"starts: {n} = {v:g} is outside its bounds ({problem.params.lo[i]:g}, "
-                                 f"{problem.params.hi[i]:g})")
-        us.append(problem.to_u(np.array([s.get(n, x[i]) for i, n in enumerate(problem.names)])))
-    return us
-
-
 def _speed_positions(problem: CalibrationProblem, sub: CalibrationProblem) -> list:
     """Positions of sub's speeds among problem's (sub must share the basis numerics)."""
     missing = sorted(set(sub.targets.speeds) - set(problem.targets.speeds))
@@ -79,7 +62,7 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None, starts=None, 
     (table, best problem, best u), the problem's first, one per subset after it."""
     probs = [problem, *subsets]
     pos = [None] + [_speed_positions(problem, q) for q in subsets]
-    us = [_start_points(q, jnp.asarray(q.u0 if u is None else u), starts) for q in probs]
+    us = [q.start_points(jnp.asarray(q.u0 if u is None else u), starts) for q in probs]
     u = jnp.asarray(problem.u0 if u is None else u)                  # its damping: the solves
     sims = [problem.simulator_for(g) for g in grid]
     template = common_template(problem.basis.sim, sims)
