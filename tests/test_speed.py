@@ -93,11 +93,14 @@ def short_khk():
 
 
 def test_constant_profile_equals_the_scalar_path(short_khk):
-    """ConstantSpeed / ConstantLoad give the scalar path's signals (to 1e-9 of their range)."""
+    """ConstantSpeed / ConstantLoad give the scalar path's signals to 1e-6 of their range
+    (1.4e-13 here). They are two compiled programs, and the acceleration amplifies round-off
+    (a 1e-14 relative change of the speed moves khk's vertical acceleration by 1.3e-6 of its
+    range, docs/calibration.md), so nothing tighter than the suite's 1e-6 floor is asserted."""
     ref = np.asarray(short_khk.run(20.0, 5.0))
     got = np.asarray(short_khk.run(ConstantSpeed(20.0), ConstantLoad(5.0)))
     scale = np.max(np.abs(ref), axis=1, keepdims=True)
-    assert np.max(np.abs(got - ref) / scale) < 1e-9
+    assert np.max(np.abs(got - ref) / scale) < 1e-6
 
 
 def test_ramp_angle_closed_form_and_table_and_fluctuation():
