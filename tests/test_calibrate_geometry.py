@@ -9,6 +9,7 @@ import pytest
 
 import gearjax  # noqa: F401
 from gearjax.calibrate import CalibrationConfig, CalibrationProblem
+from gearjax.calibrate.problem import common_pairs
 from gearjax.calibrate.scan import geometry_grid, scan_geometry
 
 SPEEDS, LOADS, CH = (20.0, 40.0), (5.0, 20.0), ("vertical",)
@@ -44,6 +45,20 @@ def test_basis_leaves_are_arrays(problem):
     compile once per geometry (the static mesh force per N m once was a float)."""
     leaves = jax.tree_util.tree_leaves(problem.with_geometry({"module_mm": 3.1}).basis)
     assert leaves and all(isinstance(x, jax.Array) for x in leaves)
+
+
+def test_common_pairs_share_one_program_and_keep_the_statistics(problem):
+    """Geometries whose excitations check 3 and 5 tooth pairs per instant (static: two
+    compiled programs) widened to 5 by `common_pairs`: one tree structure, and the wider
+    one's statistics equal its own to 1e-6 (the extra pairs are never in contact)."""
+    qs = [problem.with_geometry(g) for g in ({"module_mm": 3.1}, {"helix_angle_deg": 30.0, "face_width_mm": 40.0})]
+    assert [q.basis.excitations[0].n_pairs for q in qs] == [3, 5]
+    ws = common_pairs(qs)
+    assert [q.basis.excitations[0].n_pairs for q in ws] == [5, 5]
+    assert jax.tree_util.tree_structure(ws[0].basis) == jax.tree_util.tree_structure(ws[1].basis)
+    for q, w in zip(qs, ws):
+        a, b = np.asarray(q.gram(q.u0).X), np.asarray(w.gram(w.u0).X)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-6 * float(np.abs(a).max()))
 
 
 def test_scan_recovers_the_module(problem):

@@ -53,6 +53,26 @@ def common_template(template, simulators):
     return template if sq == template.squarings else template.with_squarings(sq)
 
 
+def common_pairs(problems: list) -> list:
+    """`problems` with their basis excitations checking the largest number of tooth pairs
+    per instant of any of them, stage by stage (`MeshExcitation.n_pairs`, static: it sets
+    the compiled program's shapes). The extra pairs are outside contact at every instant
+    and add zeros, so the statistics are unchanged but for round-off (1.2e-8 of the largest
+    spectrum value for PHM09, 4 -> 5 pairs); one compiled program serves geometries of
+    different contact ratios (as `common_template` for the squaring counts)."""
+    stages = [q.basis.excitations for q in problems]
+    n = [max(e[j].n_pairs for e in stages if e[j] is not None) if any(e[j] is not None for e in stages) else 0
+         for j in range(len(stages[0]))]
+    out = []
+    for q in problems:
+        exc = tuple(e if e is None or e.n_pairs == k else dataclasses.replace(e, n_pairs=k)
+                    for e, k in zip(q.basis.excitations, n))
+        new = copy.copy(q)
+        new.basis = dataclasses.replace(q.basis, excitations=exc)
+        out.append(new)
+    return out
+
+
 def _held_torques(cfg: CalibrationConfig, labels: tuple) -> dict:
     """label -> torque [N m] of the labels whose torque is held (free torque only)."""
     if "torque" not in cfg.free:

@@ -4,7 +4,8 @@ The geometry enters the model nonlinearly (the GMS, the mesh vectors, the masses
 profile-error quadrature), so it is scanned on a grid rather than descended: at each
 grid point the problem is rebuilt for that geometry on one compiled program
 (`CalibrationProblem.with_geometry`; the squaring counts are the largest of the grid's
-systems, `common_template`) and the loss is minimised over the parameters that cost no
+systems, `common_template`, and so are the tooth pairs its excitations check per instant,
+`common_pairs`) and the loss is minimised over the parameters that cost no
 solves (gains, error scales, torques, noise floors) at fixed damping: the profile likelihood of the
 geometry (Pawitan, In All Likelihood, OUP 2001, Sec. 3.4). Its curvature along an axis
 says how well the data determine that dimension. Gradients with respect to the geometry
@@ -22,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .optimise import _inner
-from .problem import CalibrationProblem, common_template
+from .problem import CalibrationProblem, common_pairs, common_template
 
 __all__ = ["geometry_grid", "scan_geometry"]
 
@@ -69,9 +70,12 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None, starts=None, 
     damping = problem.params.index("damping")
     others = tuple(i for i in range(len(problem.names)) if i not in damping)
     rows, best = [[] for _ in probs], [(np.inf, None, None) for _ in probs]
-    for j, (g, sim) in enumerate(zip(grid, sims)):
-        t0 = time.perf_counter()
-        st_all = problem.with_geometry(g, template, sim).gram(u)
+    t_build = time.perf_counter()
+    at = common_pairs([problem.with_geometry(g, template, sim) for g, sim in zip(grid, sims)])
+    t_build = (time.perf_counter() - t_build) / len(grid)
+    for j, g in enumerate(grid):
+        t0 = time.perf_counter() - t_build
+        st_all = at[j].gram(u)
         for k, (q, idx) in enumerate(zip(probs, pos)):
             st = st_all if idx is None else st_all.at_speeds(idx)
             uf, val = min((_inner(q.objective, us_, st, others)[:2] for us_ in us[k]), key=lambda t: float(t[1]))
