@@ -13,7 +13,7 @@ import pytest
 import gearjax  # noqa: F401
 from gearjax.calibrate import CalibrationConfig, CalibrationProblem, calibrate, calibrated_model
 from gearjax.calibrate.basis import Spectra, line_spectra, order_projections, power_weights
-from gearjax.calibrate.loss import path_response
+from gearjax.calibrate.loss import Objective, path_response
 from gearjax.calibrate.scan import scan_geometry
 from gearjax.calibrate.uncertainty import gauss_newton
 from gearjax.chain import MeasurementChain, Resonance
@@ -182,3 +182,22 @@ def test_restarts_leave_a_wrong_basin_of_the_path_frequency(synthetic):
         calibrate(meas, problem=prob, starts=[{"nope": 1.0}])
     with pytest.raises(ValueError, match="starts: path_hz_vertical = 5000 is outside its bounds"):
         calibrate(meas, problem=prob, starts=[{"path_hz_vertical": 5000.0}])
+
+
+def test_loss_skips_orders_of_weight_zero_without_changing_its_value(synthetic):
+    """With order weights (0, 0.7) the loss computes only order 34 and equals the sum of the
+    squared full residuals (order 17's entries weighted 0) over the RMS count (1e-6: two
+    programs); the order term is part of it. With (0, 0) it is the RMS part alone."""
+    prob, _ = synthetic
+    u = prob.to_u(np.array([TRUTH[n] for n in prob.names]) * 1.1)
+    st = prob.gram(u)
+    for w in ((0.0, 0.7), (0.0, 0.0)):
+        obj = Objective(prob.targets, prob.params, prob.split_terms, w, prob.held_torques)
+        full = np.asarray(obj.residuals(u, st))
+        assert len(full) == obj.n_rms + len(obj.amp_index) and len(obj.amp_index) > 0
+        loss, rms_part = float(obj.loss(u, st)), float(np.sum(full[:obj.n_rms] ** 2)) / obj.n_rms
+        assert loss == pytest.approx(float(np.sum(full ** 2)) / obj.n_rms, rel=1e-6)
+        if w[1] > 0:
+            assert loss > 1.01 * rms_part
+        else:
+            assert loss == pytest.approx(rms_part, rel=1e-6)
