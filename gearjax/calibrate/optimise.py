@@ -123,9 +123,9 @@ class _Profiled:
         """(profiled loss, inner optimum u) at the damping entries ud (unconstrained)."""
         key = self._key(ud)
         if key not in self.seen:
-            st = self.prob.gram(self.u.at[self.di].set(ud))
-            self.seen[key] = {"st": st}
-            self._minimise(key, self.u.at[self.di].set(ud))
+            u = self.u.at[self.di].set(ud)
+            self.seen[key] = {"st": self.prob.gram(u)}
+            self._minimise(key, u)
         e = self.seen[key]
         return e["val"], e["u"]
 
@@ -170,6 +170,11 @@ _P_TOL = 1e-4
 _MAX_RESTARTS = 3
 
 
+def _logit(p):
+    """u of p = sigmoid(u)."""
+    return jnp.log(p) - jnp.log1p(-p)
+
+
 def run_profile(prob: CalibrationProblem, u, history: list, starts=()):
     """Variable projection: outer projected BFGS over the damping (`_descend`), inner
     L-BFGS (no solves) over the rest. starts: full u vectors; at the damping where the
@@ -178,7 +183,6 @@ def run_profile(prob: CalibrationProblem, u, history: list, starts=()):
     it (at most _MAX_RESTARTS times): the inner problem can be multimodal (a path's
     resonance frequency), and the descent's warm starts keep the basin of its start."""
     f = _Profiled(prob, u)
-    logit = lambda q: jnp.log(q) - jnp.log1p(-q)                 # noqa: E731
     p = jnp.clip(jax.nn.sigmoid(u[f.di]), _P_EDGE, 1 - _P_EDGE)
     its, conv = 0, True
     for _ in range(_MAX_RESTARTS + 1):
@@ -186,12 +190,12 @@ def run_profile(prob: CalibrationProblem, u, history: list, starts=()):
             p, it, conv = _descend(prob, f, p, history)
             its += it
         else:
-            history.append(f.value(logit(p))[0])
+            history.append(f.value(_logit(p))[0])
             its = 1
-        if not (starts and f.restart(logit(p), starts)):
+        if not (starts and f.restart(_logit(p), starts)):
             break
-        history.append(f.value(logit(p))[0])
-    return f.value(logit(p))[1], its, conv
+        history.append(f.value(_logit(p))[0])
+    return f.value(_logit(p))[1], its, conv
 
 
 def _descend(prob: CalibrationProblem, f: _Profiled, p, history: list):
@@ -203,9 +207,8 @@ def _descend(prob: CalibrationProblem, f: _Profiled, p, history: list):
     step, the first 0.3 in u. Gradients (twice the solves of a value) are computed only at
     accepted points. Returns (p, iterations, converged)."""
     cfg = prob.config
-    logit = lambda q: jnp.log(q) - jnp.log1p(-q)                 # noqa: E731
-    val, _ = f.value(logit(p))
-    gp = f.grad(logit(p)) / (p * (1 - p))                        # d loss / d p
+    val, _ = f.value(_logit(p))
+    gp = f.grad(_logit(p)) / (p * (1 - p))                        # d loss / d p
     history.append(val)
     k = p.shape[0]
     # a first step of 0.3 in u (the profiled loss can be multimodal in the damping: a long
@@ -226,7 +229,7 @@ def _descend(prob: CalibrationProblem, f: _Profiled, p, history: list):
                 p2 = jnp.clip(p + t * step, _P_EDGE, 1 - _P_EDGE)
                 if float(jnp.max(jnp.abs(p2 - p))) < _P_TOL:
                     break
-                v2, _ = f.value(logit(p2))
+                v2, _ = f.value(_logit(p2))
                 if v2 <= val + 1e-4 * float(gp @ (p2 - p)):
                     break
                 t *= 0.5
@@ -239,7 +242,7 @@ def _descend(prob: CalibrationProblem, f: _Profiled, p, history: list):
                 history.append(val)
                 conv = True
                 break
-            g2 = f.grad(logit(p2)) / (p2 * (1 - p2))
+            g2 = f.grad(_logit(p2)) / (p2 * (1 - p2))
             s, yv = (p2 - p) * free, (g2 - gp) * free
             if float(s @ yv) > 1e-16:                            # BFGS update of the inverse Hessian
                 rho, eye = 1.0 / float(s @ yv), jnp.eye(k)

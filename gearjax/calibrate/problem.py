@@ -61,8 +61,7 @@ def common_pairs(problems: list) -> list:
     spectrum value for PHM09, 4 -> 5 pairs); one compiled program serves geometries of
     different contact ratios (as `common_template` for the squaring counts)."""
     stages = [q.basis.excitations for q in problems]
-    n = [max(e[j].n_pairs for e in stages if e[j] is not None) if any(e[j] is not None for e in stages) else 0
-         for j in range(len(stages[0]))]
+    n = [max((e[j].n_pairs for e in stages if e[j] is not None), default=0) for j in range(len(stages[0]))]
     out = []
     for q in problems:
         exc = tuple(e if e is None or e.n_pairs == k else dataclasses.replace(e, n_pairs=k)
