@@ -190,7 +190,8 @@ def _floats(text: str) -> tuple:
     return tuple(float(k) for k in text.split(",") if k.strip())
 
 
-def main(argv=None):
+def build_parser() -> argparse.ArgumentParser:
+    """The script's options (also read by `scripts/bench_calibration.py`)."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "gearjax" / "data" / "phm09_fit.json"))
     ap.add_argument("--fs", type=float, default=40_000.0)
@@ -210,10 +211,20 @@ def main(argv=None):
     ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--no-loso", action="store_true")
     ap.add_argument("--no-path", action="store_true", help="no transmission-path resonance (the fit before it)")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """The options, the orders and order weights parsed to floats."""
+    a = build_parser().parse_args(argv)
     a.orders = _floats(a.orders)
     w = _floats(a.order_weight)
     a.order_weight = w[0] if len(w) == 1 else w
+    return a
+
+
+def main(argv=None):
+    a = parse_args(argv)
     t0 = time.perf_counter()
     df = measured_table()
     cfg = config(a)

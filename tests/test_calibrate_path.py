@@ -12,7 +12,7 @@ import pytest
 
 import gearjax  # noqa: F401
 from gearjax.calibrate import CalibrationConfig, CalibrationProblem, calibrate, calibrated_model
-from gearjax.calibrate.basis import Spectra, line_spectra, order_projections, power_weights
+from gearjax.calibrate.basis import Spectra, line_bins, line_spectra, order_projections, power_weights
 from gearjax.calibrate.loss import Objective, path_response
 from gearjax.calibrate.scan import scan_geometry
 from gearjax.calibrate.uncertainty import gauss_newton
@@ -33,15 +33,21 @@ def _table():
                          for s in SPEEDS for L in LOADS for c in CH])
 
 
-@pytest.mark.parametrize("n", [400, 401])
-def test_spectra_moments_equal_the_filtered_record(n):
-    """Power and Hann order amplitudes from the spectra through H equal those of the record
-    filtered by the chain (periodic) in the time domain, for even and odd lengths (achieved
-    ~1e-15: an identity; asserted at the 1e-6 floor of round-off across CPUs)."""
-    fs, speeds = 20_000.0, (20.0, 35.0)
+@pytest.mark.parametrize("n, speeds, n_bins", [
+    (400, (20.0, 35.0), 201),            # orders between bins: every bin carries line weight
+    (401, (20.0, 35.0), 201),
+    (400, (50.0, 100.0), 9),     # K f T integer (17, 34; 34, 68): the Hann window's 3 bins around each
+])
+def test_spectra_moments_equal_the_filtered_record(n, speeds, n_bins):
+    """Power and Hann order amplitudes from the spectra through H (the draw-mean Gram and the
+    line bins, `Spectra`) equal those of the record filtered by the chain (periodic) in the
+    time domain, for even and odd lengths and orders on and between bins (achieved ~1e-15:
+    an identity; asserted at the 1e-6 floor of round-off across CPUs)."""
+    fs = 20_000.0
     rng = np.random.default_rng(1)
-    y = rng.standard_normal((2, 1, 3, 2, n))                        # (S, D, nb, C, T)
+    y = rng.standard_normal((2, 2, 3, 2, n))                        # (S, D, nb, C, T)
     lp, lm = line_spectra(order_projections(speeds, ORDERS, n, fs))
+    assert len(line_bins(lp, lm)) == n_bins
     f = np.fft.rfftfreq(n, 1 / fs)
     st = Spectra(X=jnp.fft.rfft(jnp.asarray(y), axis=-1), weights=jnp.asarray(power_weights(n, fs)),
                  lines_pos=jnp.asarray(lp), lines_neg=jnp.asarray(lm), freq_hz=jnp.asarray(f), n_samples=n)
@@ -52,15 +58,15 @@ def test_spectra_moments_equal_the_filtered_record(n):
     E = order_projections(speeds, ORDERS, n, fs)                    # (S, n, O)
     for p in range(2):
         for ch, r in enumerate(res):
-            x = np.einsum("a,at->t", np.asarray(c[p]), y[p, 0, :, ch])
+            x = np.einsum("a,dat->dt", np.asarray(c[p]), y[p, :, :, ch])
             xf = np.asarray(MeasurementChain(resonances=(Resonance(*r),), direct_gain=1.0, periodic=True).filter(x, fs))
-            assert float(power[p, 0, ch]) == pytest.approx(np.var(xf), rel=1e-6)
-            np.testing.assert_allclose(np.asarray(amp[p, 0, ch]), xf @ E[p], rtol=1e-6)
+            assert float(power[p, ch]) == pytest.approx(np.mean(np.var(xf, axis=-1)), rel=1e-6)   # draw-mean
+            np.testing.assert_allclose(np.asarray(amp[p, :, ch]), xf @ E[p], rtol=1e-6)
     # without a path the moments are those of the record itself
     power1, amp1 = st.moments(c, jnp.asarray([0, 1]))
-    x = np.einsum("a,at->t", np.asarray(c[1]), y[1, 0, :, 0])
-    assert float(power1[1, 0, 0]) == pytest.approx(np.var(x), rel=1e-6)
-    np.testing.assert_allclose(np.asarray(amp1[1, 0, 0]), x @ E[1], rtol=1e-6)
+    x = np.einsum("a,dat->dt", np.asarray(c[1]), y[1, :, :, 0])
+    assert float(power1[1, 0]) == pytest.approx(np.mean(np.var(x, axis=-1)), rel=1e-6)
+    np.testing.assert_allclose(np.asarray(amp1[1, :, 0]), x @ E[1], rtol=1e-6)
 
 
 @pytest.fixture(scope="module")

@@ -21,12 +21,22 @@ projection sum_t y_t E_t, E_t = hann_t exp(-2 pi i K f_in t) 2 / sum(hann) (Harr
 IEEE 66 (1978), coherent gain 1/2), of the filtered record y = irfft(H X): written in the
 frequency domain, sum_k (H_k Y_k L+_k + conj(H_k Y_k) L-_k) with L+ = ifft(E), L- =
 fft(E) / n on the bins of the negative frequencies (none at DC and Nyquist), exact.
+
+What the loss evaluates many times per solve (the inner fits) is reduced once per solve
+(`Spectra`'s constructor): the draw-mean Gram per bin, Q_ab,f = w_f mean_d Re(X_a,f
+conj(X_b,f)), so that the band power of c through H is sum_ab c_a c_b sum_f |H_f|^2 Q_ab,f
+(no per-draw spectra of the combination), and the spectra at the bins where some order line
+has weight (`line_bins`: above 1e-12 of the largest; 3 bins per order and speed when the
+order's frequency times the record length is an integer, the Hann window's three bins;
+every bin otherwise), where the amplitudes are evaluated. PHM09 (3 speeds, 3 orders, 0.1 s):
+27 of 2001 bins; one loss evaluation 1.8 -> ms (`scripts/bench_calibration.py`).
 """
 from __future__ import annotations
 
 import dataclasses
 from typing import Optional
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -37,7 +47,7 @@ from ..dynamics.simulate import Simulator
 from ..random import draw_keys
 from .parameters import zeta_per_mode
 
-__all__ = ["Basis", "Spectra", "build_basis", "power_weights", "basis_stats", "basis_stats_vjp"]
+__all__ = ["Basis", "Spectra", "build_basis", "power_weights", "line_bins", "basis_stats", "basis_stats_vjp"]
 
 
 def power_weights(n: int, fs: float, band: Optional[tuple] = None) -> np.ndarray:
@@ -71,32 +81,75 @@ def line_spectra(E: np.ndarray) -> tuple:
     return np.moveaxis(Lp, 1, 2), np.moveaxis(Lm, 1, 2)
 
 
+# Line weights below this fraction of the largest are left out of the amplitudes (`line_bins`).
+LINE_CUT = 1e-12
+
+
+def line_bins(lines_pos, lines_neg) -> tuple:
+    """The rFFT bins where some line of (L+, L-) (S, O, F) has a weight above LINE_CUT of the
+    largest (module doc); (0,) when there are no lines."""
+    m = np.max(np.abs(np.asarray(lines_pos)) + np.abs(np.asarray(lines_neg)), axis=(0, 1))
+    if not m.max() > 0:
+        return (0,)
+    return tuple(int(i) for i in np.flatnonzero(m > LINE_CUT * m.max()))
+
+
+def _reduce(X, weights, bins: tuple):
+    """(Q (S, C, nb, nb, F), X at bins (S, D, nb, C, K)) of spectra X (S, D, nb, C, F):
+    Q_ab,f = w_f mean_d Re(X_a,f conj(X_b,f)) (module doc)."""
+    re, im = jnp.real(X), jnp.imag(X)
+    Q = (jnp.einsum("sdacf,sdbcf->scabf", re, re) + jnp.einsum("sdacf,sdbcf->scabf", im, im)) / X.shape[1]
+    return Q * weights, X[..., jnp.asarray(bins, dtype=int)]
+
+
 class Spectra(eqx.Module):
     """The statistics of a basis solve: X (S, D, nb, C, F) rFFT spectra of the responses,
     and the constants that turn them into powers and order amplitudes (module doc):
-    weights (F,), lines_pos / lines_neg (S, max(1, O), F), freq_hz (F,)."""
+    weights (F,), lines_pos / lines_neg (S, max(1, O), F), freq_hz (F,); reduced once for
+    the loss (module doc): gram (S, C, nb, nb, F), X_lines (S, D, nb, C, K) and the lines at
+    the K bins `bins` (default `line_bins` of the lines), lines_pos_k / lines_neg_k."""
 
     X: jax.Array
     weights: jax.Array
     lines_pos: jax.Array
     lines_neg: jax.Array
     freq_hz: jax.Array
+    gram: jax.Array
+    X_lines: jax.Array
+    lines_pos_k: jax.Array
+    lines_neg_k: jax.Array
     n_samples: int = eqx.field(static=True)
+    bins: tuple = eqx.field(static=True)
+
+    def __init__(self, X, weights, lines_pos, lines_neg, freq_hz, n_samples: int, bins: Optional[tuple] = None):
+        self.X, self.weights, self.freq_hz = X, weights, freq_hz
+        self.lines_pos, self.lines_neg = lines_pos, lines_neg
+        self.n_samples = int(n_samples)
+        self.bins = line_bins(lines_pos, lines_neg) if bins is None else tuple(bins)
+        b = jnp.asarray(self.bins, dtype=int)
+        self.gram, self.X_lines = _reduce(X, weights, self.bins)
+        self.lines_pos_k, self.lines_neg_k = lines_pos[..., b], lines_neg[..., b]
+
+    def _path(self, H):
+        if self.n_samples % 2 == 0:                                     # a real signal's Nyquist bin
+            H = H.at[:, -1].set(jnp.real(H[:, -1]))
+        return H
 
     def moments(self, c, speed_index, H=None, orders=None):
-        """Band power (P, D, C) and complex order amplitudes (P, D, C, O) of the combinations
-        c (P, nb) at the points' speeds (P,) through the path H (C, F) (None: H = 1);
-        orders: positions of the orders to compute (default all; () none: amplitudes None)."""
-        Y = jnp.einsum("pa,pdacf->pdcf", c.astype(jnp.complex128), self.X[speed_index])
+        """Band power (P, C), draw-averaged, and complex order amplitudes (P, D, C, O) of the
+        combinations c (P, nb) at the points' speeds (P,) through the path H (C, F) (None:
+        H = 1); orders: positions of the orders to compute (default all; () none:
+        amplitudes None)."""
+        H = None if H is None else self._path(H)
+        G = self.gram.sum(-1) if H is None else jnp.einsum("scabf,cf->scab", self.gram, jnp.abs(H) ** 2)
+        power = jnp.einsum("pa,pcab,pb->pc", c, G[speed_index], c)
+        if orders is not None and not orders:
+            return power, None
+        Y = jnp.einsum("pa,pdack->pdck", c.astype(jnp.complex128), self.X_lines[speed_index])
         if H is not None:
-            if self.n_samples % 2 == 0:                                 # a real signal's Nyquist bin
-                H = H.at[:, -1].set(jnp.real(H[:, -1]))
-            Y = Y * H[None, None]
-        power = jnp.einsum("pdcf,f->pdc", jnp.abs(Y) ** 2, self.weights)
-        lp, lm = self.lines_pos[speed_index], self.lines_neg[speed_index]
+            Y = Y * H[:, jnp.asarray(self.bins, dtype=int)][None, None]
+        lp, lm = self.lines_pos_k[speed_index], self.lines_neg_k[speed_index]
         if orders is not None:
-            if not orders:
-                return power, None
             o = jnp.asarray(orders, dtype=int)
             lp, lm = lp[:, o], lm[:, o]
         return power, _line_amplitudes(Y, lp[:, None, None], lm[:, None, None])
@@ -106,8 +159,8 @@ class Spectra(eqx.Module):
         those speeds gives (same draws, same solves), e.g. for a problem that leaves
         speeds out (`gearjax.calibrate.scan.scan_geometry`'s `subsets`)."""
         i = jnp.asarray(index, dtype=int)
-        return eqx.tree_at(lambda s: (s.X, s.lines_pos, s.lines_neg), self,
-                           (self.X[i], self.lines_pos[i], self.lines_neg[i]))
+        fields = lambda s: (s.X, s.lines_pos, s.lines_neg, s.gram, s.X_lines, s.lines_pos_k, s.lines_neg_k)  # noqa: E731
+        return eqx.tree_at(fields, self, tuple(a[i] for a in fields(self)))
 
     def projections(self):
         """(S, D, C, nb, max(1, O)) complex order amplitudes of each basis response (H = 1)."""
@@ -138,6 +191,7 @@ class Basis(eqx.Module):
     freq_hz: jax.Array                    # (n_out // 2 + 1,) [Hz]
     shape: tuple = eqx.field(static=True)
     n_modes: int = eqx.field(static=True)
+    bins: tuple = eqx.field(static=True)                    # `line_bins` of the lines
 
     @property
     def solves(self) -> int:
@@ -152,7 +206,7 @@ class Basis(eqx.Module):
     def wrap(self, X) -> Spectra:
         """The `Spectra` of spectra X of this basis."""
         return Spectra(X=X, weights=self.weights, lines_pos=self.lines_pos, lines_neg=self.lines_neg,
-                       freq_hz=self.freq_hz, n_samples=self.sim.n_out)
+                       freq_hz=self.freq_hz, n_samples=self.sim.n_out, bins=self.bins)
 
     def stats(self, damping) -> Spectra:
         """The `Spectra` of the basis for the damping group values (k,) (pure)."""
@@ -171,9 +225,27 @@ _spectra_jit = eqx.filter_jit(_spectra)
 
 
 @eqx.filter_jit
-def _spectra_vjp(sim, excitations, speed, load, rows, damping, shape, n_modes, cotangent):
-    f = lambda d: _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)  # noqa: E731
+def _spectra_vjp(sim, excitations, speed, load, rows, damping, shape, n_modes, weights, bins, cotangent):
+    def f(d):
+        X = _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)
+        return (X, *_reduce(X, weights, bins))
     return jax.vjp(f, damping)[1](cotangent)[0]
+
+
+@eqx.filter_jit
+def _spectra_jvp_dot(sim, excitations, speed, load, rows, damping, shape, n_modes, weights, bins, cotangent):
+    """`_spectra_vjp` by one JVP per damping group (k,): <cotangent, d stats / d damping_j>,
+    the real part of the products as JAX's cotangents of complex values are defined."""
+    sim = sim.with_adjoint(diffrax.ForwardMode())
+
+    def f(d):
+        X = _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)
+        return (X, *_reduce(X, weights, bins))
+
+    def along(e):
+        t = jax.jvp(f, (damping,), (e,))[1]
+        return sum(jnp.sum(jnp.real(c * ti)) for c, ti in zip(cotangent, t))
+    return jax.lax.map(along, jnp.eye(damping.shape[0], dtype=damping.dtype))
 
 
 def basis_stats(basis: Basis, damping) -> Spectra:
@@ -182,10 +254,19 @@ def basis_stats(basis: Basis, damping) -> Spectra:
                                    basis.shape, basis.n_modes))
 
 
+# Up to this many damping groups `basis_stats_vjp` runs in forward mode, one JVP of the solves
+# per group (diffrax.ForwardMode); above it, one reverse-mode VJP. PHM09 (12 solves, one group):
+# a JVP 5.2 s, the VJP 11.0 s steady; compiled in 26 s against 42 s; the gradients agree to 2e-9.
+FORWARD_MAX_GROUPS = 2
+
+
 def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
-    """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values."""
-    return _spectra_vjp(basis.sim, basis.excitations, basis.speed, basis.load, basis.rows, damping, basis.shape,
-                        basis.n_modes, cotangent.X)
+    """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values (k,) (through the
+    spectra and their reduction, `Spectra`): forward mode for k <= FORWARD_MAX_GROUPS,
+    reverse mode above."""
+    f = _spectra_jvp_dot if damping.shape[0] <= FORWARD_MAX_GROUPS else _spectra_vjp
+    return f(basis.sim, basis.excitations, basis.speed, basis.load, basis.rows, damping, basis.shape,
+             basis.n_modes, basis.weights, basis.bins, (cotangent.X, cotangent.gram, cotangent.X_lines))
 
 
 def _unit_scales(split_terms: bool) -> tuple:
@@ -227,4 +308,5 @@ def build_basis(sim: Simulator, speeds, spec, draws: int, seed: int, split_terms
                  weights=jnp.asarray(power_weights(sim.n_out, sim.fs_hz, band_hz)),
                  lines_pos=jnp.asarray(lp), lines_neg=jnp.asarray(lm),
                  freq_hz=jnp.asarray(np.fft.rfftfreq(sim.n_out, 1.0 / sim.fs_hz)),
-                 shape=(S, draws, nb, len(sim.channel_names)), n_modes=len(sim.natural_frequencies_hz))
+                 shape=(S, draws, nb, len(sim.channel_names)), n_modes=len(sim.natural_frequencies_hz),
+                 bins=line_bins(lp, lm))

@@ -116,7 +116,7 @@ class Objective(eqx.Module):
         v = {n: x[i] for i, n in enumerate(self.params.names)}
         c, g = self.coefficients(v)
         pw, amp = st.moments(c, jnp.asarray(self.point_speed), self.path(v, st.freq_hz), orders)
-        log_rms = 0.5 * jnp.log(g[None] ** 2 * pw.mean(axis=1) + self.noise(v)[None] ** 2)
+        log_rms = 0.5 * jnp.log(g[None] ** 2 * pw + self.noise(v)[None] ** 2)
         if amp is None:
             return log_rms, None
         log_amp = 0.5 * jnp.log((jnp.abs(amp) ** 2).mean(axis=1) + 1e-300) + jnp.log(g)[None, :, None]

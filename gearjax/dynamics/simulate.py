@@ -287,6 +287,16 @@ class Simulator(eqx.Module):
         object.__setattr__(new, "squarings", sq)
         return new.with_system(self.system)
 
+    def with_adjoint(self, adjoint: Optional[diffrax.AbstractAdjoint]) -> "Simulator":
+        """The same simulator differentiated by another diffrax adjoint (None: the default,
+        reverse mode), e.g. `diffrax.ForwardMode()` for `jax.jvp`."""
+        if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
+            raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
+                             f"{type(adjoint).__name__}")
+        new = copy.copy(self)
+        object.__setattr__(new, "adjoint", adjoint)
+        return new
+
     def with_system(self, system: System) -> "Simulator":
         """The same simulator on another assembled system of the same shapes (e.g. another
         GMS table or damping); the propagators are recomputed for it (traceable)."""
