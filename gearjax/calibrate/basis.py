@@ -255,9 +255,12 @@ def basis_stats(basis: Basis, damping) -> Spectra:
 
 
 # Up to this many damping groups `basis_stats_vjp` runs in forward mode, one JVP of the solves
-# per group (diffrax.ForwardMode); above it, one reverse-mode VJP. PHM09 (12 solves, one group):
-# a JVP 5.2 s, the VJP 11.0 s steady; compiled in 26 s against 42 s; the gradients agree to 2e-9.
-FORWARD_MAX_GROUPS = 2
+# per group (diffrax.ForwardMode); above it, one reverse-mode VJP, whose cost does not grow with
+# the groups. PHM09 (12 solves, one group): a JVP 5.2 s, the VJP 11.0 s steady (two JVPs would
+# cost as much); compiled in 26 s against 42 s; the two gradients agree to 2e-9. Each way is
+# checked against finite differences: one group in tests/test_calibrate.py, two in
+# tests/test_calibrate_geometry.py.
+FORWARD_MAX_GROUPS = 1
 
 
 def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
