@@ -210,8 +210,8 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # **Reading.** See docs/calibration.md ("PHM09 fit") for the numbers of the shipped fit
 # and what limits it. In short: with the damping acting on deformations only, the model
 # sees the load, and with one transmission-path resonance per channel (the housing between
-# the wheel centres and the accelerometers) the fitted RMS is within 5.3 % at every point
-# and the heavy/light RMS ratios within 7.9 % of the measured. The leave-one-speed-out
+# the wheel centres and the accelerometers) the fitted RMS is within 5.7 % at every point
+# and the heavy/light RMS ratios within 8.6 % of the measured. The leave-one-speed-out
 # predictions of the light label are not that good (4 of 12 outside 15 %, worst -22 %): the
 # folds split the light-load level differently between load, profile errors and noise floor, and choose
 # different geometries. Where the fit sits on a bound (DIN grade, both paths' damping,

@@ -188,6 +188,9 @@ def test_restarts_leave_a_wrong_basin_of_the_path_frequency(synthetic):
         calibrate(meas, problem=prob, starts=[{"nope": 1.0}])
     with pytest.raises(ValueError, match="starts: path_hz_vertical = 5000 is outside its bounds"):
         calibrate(meas, problem=prob, starts=[{"path_hz_vertical": 5000.0}])
+    # refused before any problem is built: only the damping-profiled method restarts
+    with pytest.raises(ValueError, match="starts: only method = 'profile' restarts its inner fit; method is 'adam'"):
+        calibrate(meas, dataclasses.replace(prob.config, method="adam"), starts=starts)
 
 
 def test_loss_skips_orders_of_weight_zero_without_changing_its_value(synthetic):

@@ -27,6 +27,9 @@ def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
     (`optimise.run_profile`; no solves: for a multimodal parameter such as a path's
     resonance frequency)."""
     t0 = time.perf_counter()
+    method = (problem.config if problem is not None else config).method
+    if starts and method != "profile":
+        raise ValueError(f"starts: only method = 'profile' restarts its inner fit; method is {method!r}")
     prob = problem if problem is not None else CalibrationProblem(measured, config)
     cfg = prob.config
     prob.n_solves = 0
@@ -34,8 +37,6 @@ def calibrate(measured, config: CalibrationConfig = CalibrationConfig(),
     if u0 is not None and np.shape(u0) != (len(prob.names),):
         raise ValueError(f"u0 has shape {np.shape(u0)}, expected ({len(prob.names)},) (one per free parameter)")
     u = jnp.asarray(prob.u0 if u0 is None else u0, jnp.float64)
-    if starts and cfg.method != "profile":
-        raise ValueError(f"starts: only method = 'profile' restarts its inner fit; method is {cfg.method!r}")
     if cfg.method == "profile":
         us = prob.start_points(u, starts) if starts else ()
         u, it, conv = run_profile(prob, u, history, us)

@@ -107,8 +107,8 @@ def _inner(objective: Objective, u_full, st, free_idx: tuple, iters: int = 100):
 
 class _Profiled:
     """The profiled loss of the damping entries: value (basis solves and the inner
-    optimum) and, on demand, its gradient (the VJP of the solves: twice their cost);
-    keeps the inner optimum as the next warm start."""
+    optimum) and, on demand, its gradient (`basis_stats_vjp`; one damping group: a JVP,
+    about twice the solves' cost); keeps the inner optimum as the next warm start."""
 
     def __init__(self, prob: CalibrationProblem, u):
         self.prob, self.u = prob, u
