@@ -81,11 +81,13 @@ CHANNELS = ("input", "output")
 def config(a) -> CalibrationConfig:
     errors = ("f_Ha", "f_f", "random") if a.split_terms else ("error_scale",)
     path = () if a.no_path else ("path",)
+    light = getattr(a, "light_torque", None)
+    torque = () if light else ("torque",)
     return CalibrationConfig(
-        preset="phm09_helical", free=("damping",) + errors + ("gain", "torque", "noise") + path,
+        preset="phm09_helical", free=("damping",) + errors + ("gain",) + torque + ("noise",) + path,
         channels=CHANNELS, grade=7, source="bgu", fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle,
-        oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: 0.15 * T_HEAVY},
-        hold_torques=(HEAVY,), bounds=BOUNDS,
+        oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: light or 0.15 * T_HEAVY},
+        hold_torques=(HEAVY,) + ((LIGHT,) if light else ()), bounds=BOUNDS,
         start={"damping": 0.05, "gain": 1.0, "noise": 0.05, "path_hz": 900.0, "path_zeta": 0.05, "path_gain": 1.0},
         orders=a.orders, order_weight=a.order_weight, damping_groups=a.damping_groups, method="profile",
         max_iter=a.max_iter, progress=False)
@@ -211,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--no-loso", action="store_true")
     ap.add_argument("--no-path", action="store_true", help="no transmission-path resonance (the fit before it)")
+    ap.add_argument("--light-torque", type=float, default=None,
+                    help="hold the light label's torque at this value [N m at the output] (default: free)")
     return ap
 
 
