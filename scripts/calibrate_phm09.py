@@ -46,7 +46,7 @@ Writes gearjax/data/phm09_fit.json (the fit, the geometry scan, identifiability,
 ratios and leave-one-speed-out).
 
     python scripts/calibrate_phm09.py [--out FIT.json] [--order-weight W[,W...]] [--modules ...]
-        [--helices ...] [--face-widths ...] [--no-loso]
+        [--helices ...] [--face-widths ...] [--no-loso] [--light-torque T]
 """
 from __future__ import annotations
 
@@ -220,7 +220,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def parse_args(argv=None) -> argparse.Namespace:
     """The options, the orders and order weights parsed to floats."""
-    a = build_parser().parse_args(argv)
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    lo, hi = BOUNDS["torque"]
+    if a.light_torque is not None and not lo <= a.light_torque <= hi:
+        ap.error(f"--light-torque = {a.light_torque:g} is outside its valid range [{lo:g}, {hi:g}] N m")
     a.orders = _floats(a.orders)
     w = _floats(a.order_weight)
     a.order_weight = w[0] if len(w) == 1 else w
