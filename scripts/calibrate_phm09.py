@@ -81,13 +81,13 @@ CHANNELS = ("input", "output")
 def config(a) -> CalibrationConfig:
     errors = ("f_Ha", "f_f", "random") if a.split_terms else ("error_scale",)
     path = () if a.no_path else ("path",)
-    light = getattr(a, "light_torque", None)
-    torque = () if light else ("torque",)
+    light = a.light_torque                       # None: free
+    torque = ("torque",) if light is None else ()
     return CalibrationConfig(
         preset="phm09_helical", free=("damping",) + errors + ("gain",) + torque + ("noise",) + path,
         channels=CHANNELS, grade=7, source="bgu", fs_hz=a.fs, duration_s=a.duration, settle_s=a.settle,
-        oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: light or 0.15 * T_HEAVY},
-        hold_torques=(HEAVY,) + ((LIGHT,) if light else ()), bounds=BOUNDS,
+        oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: 0.15 * T_HEAVY if light is None else light},
+        hold_torques=(HEAVY,) if light is None else (HEAVY, LIGHT), bounds=BOUNDS,
         start={"damping": 0.05, "gain": 1.0, "noise": 0.05, "path_hz": 900.0, "path_zeta": 0.05, "path_gain": 1.0},
         orders=a.orders, order_weight=a.order_weight, damping_groups=a.damping_groups, method="profile",
         max_iter=a.max_iter, progress=False)

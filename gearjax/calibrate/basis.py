@@ -225,11 +225,15 @@ def _spectra(sim, excitations, speed, load, rows, damping, shape, n_modes):
 _spectra_jit = eqx.filter_jit(_spectra)
 
 
+def _stats_arrays(sim, excitations, speed, load, rows, damping, shape, n_modes, weights, bins):
+    """(X, Q, X at bins): the arrays of `Spectra` that depend on the damping."""
+    X = _spectra(sim, excitations, speed, load, rows, damping, shape, n_modes)
+    return (X, *_reduce(X, weights, bins))
+
+
 @eqx.filter_jit
 def _spectra_vjp(sim, excitations, speed, load, rows, damping, shape, n_modes, weights, bins, cotangent):
-    def f(d):
-        X = _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)
-        return (X, *_reduce(X, weights, bins))
+    f = lambda d: _stats_arrays(sim, excitations, speed, load, rows, d, shape, n_modes, weights, bins)  # noqa: E731
     return jax.vjp(f, damping)[1](cotangent)[0]
 
 
@@ -238,10 +242,7 @@ def _spectra_jvp_dot(sim, excitations, speed, load, rows, damping, shape, n_mode
     """`_spectra_vjp` by one JVP per damping group (k,): <cotangent, d stats / d damping_j>,
     the real part of the products as JAX's cotangents of complex values are defined."""
     sim = sim.with_adjoint(diffrax.ForwardMode())
-
-    def f(d):
-        X = _spectra(sim, excitations, speed, load, rows, d, shape, n_modes)
-        return (X, *_reduce(X, weights, bins))
+    f = lambda d: _stats_arrays(sim, excitations, speed, load, rows, d, shape, n_modes, weights, bins)  # noqa: E731
 
     def along(e):
         t = jax.jvp(f, (damping,), (e,))[1]

@@ -125,6 +125,13 @@ def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple
 
 
 @typing.final
+def _check_adjoint(adjoint) -> None:
+    """None or a diffrax adjoint, else a ValueError naming the parameter."""
+    if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
+        raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
+                         f"{type(adjoint).__name__}")
+
+
 class Simulator(eqx.Module):
     """Compiled-once simulation of one train at one sampling rate and duration.
 
@@ -200,9 +207,7 @@ class Simulator(eqx.Module):
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
             check_zeta(zeta)
-        if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
-            raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
-                             f"{type(adjoint).__name__}")
+        _check_adjoint(adjoint)
         n_out = int(round(dur * fs))
         if n_out < 2:
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
@@ -290,9 +295,7 @@ class Simulator(eqx.Module):
     def with_adjoint(self, adjoint: Optional[diffrax.AbstractAdjoint]) -> "Simulator":
         """The same simulator differentiated by another diffrax adjoint (None: the default,
         reverse mode), e.g. `diffrax.ForwardMode()` for `jax.jvp`."""
-        if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
-            raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
-                             f"{type(adjoint).__name__}")
+        _check_adjoint(adjoint)
         new = copy.copy(self)
         object.__setattr__(new, "adjoint", adjoint)
         return new
