@@ -52,7 +52,7 @@ def main(argv=None):
     row("loss at fixed statistics", loss, prob.objective, u, st, repeats=50)
     row("inner fit (100 L-BFGS steps)", _inner, prob.objective, u, st, others)
     _bench.report("calibration", rows, {"problem": {"speeds": list(prob.targets.speeds), "draws": cfg.draws,
-                                                    "solves": prob.basis.solves, "bins": len(st.bins),
+                                                    "solves": prob.basis.solves, "bins": len(getattr(st, "bins", st.freq_hz)),
                                                     "frequency_bins": int(st.freq_hz.shape[0]),
                                                     "free": len(prob.names)}})
 

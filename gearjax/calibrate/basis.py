@@ -30,7 +30,7 @@ has weight (`line_bins`: above 1e-12 of the largest; 3 bins per order and speed 
 order's frequency times the record length is an integer, the Hann window's three bins;
 every bin otherwise), where the amplitudes are evaluated. PHM09 (6 orders at 3 speeds, 0.1 s
 at 40 kHz): 47 of 2001 bins (neighbouring lines share some); one inner fit (100 L-BFGS
-steps) 0.52 -> 0.08 s (`scripts/bench_calibration.py`).
+steps) 0.54 -> 0.086 s (`scripts/bench_calibration.py`, run on this commit and on f69b51b).
 """
 from __future__ import annotations
 
@@ -258,10 +258,10 @@ def basis_stats(basis: Basis, damping) -> Spectra:
 
 # Up to this many damping groups `basis_stats_vjp` runs in forward mode, one JVP of the solves
 # per group (diffrax.ForwardMode); above it, one reverse-mode VJP, whose cost does not grow with
-# the groups. PHM09 (12 solves, one group): a JVP 5.2 s, the VJP 11.0 s steady (two JVPs would
-# cost as much); compiled in 26 s against 42 s; the two gradients agree to 2e-9. Each way is
-# checked against finite differences: one group in tests/test_calibrate.py, two in
-# tests/test_calibrate_geometry.py.
+# the groups. PHM09 (12 solves, one group; `scripts/bench_calibration.py`): the JVP 4.9 s
+# steady, compiled in 24 s, against the VJP's 9.4 s and 33 s (two JVPs would cost as much); the
+# two gradients agree to 2e-9. Each way is checked against finite differences: one group in
+# tests/test_calibrate.py, two in tests/test_calibrate_geometry.py.
 FORWARD_MAX_GROUPS = 1
 
 
