@@ -2,6 +2,7 @@
 
 Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
        [--points 9] [--configs default,refined] [--grade 7] [--channel mesh_force_0] [--fd-steps 1e-4,1e-3]
+       [--solver simulator|modal] [--freeze-modes]
 
 khk with tip relief, ideal gears (--grade G: 2 DIN G draws, their excitation traced by
 `geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m, the RMS (standard
@@ -15,7 +16,15 @@ is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a swee
 - fd_<h>: Richardson central differences at each step h of --fd-steps (tests/_fd.py's rule);
 - slope: the linear coefficient of a least-squares quadratic over the sweep (the
   derivative of the model smoothed over the sweep's width);
-- rough: the sweep's RMS residual from that quadratic, relative to |slope| w.
+- rough: the sweep's RMS residual from that quadratic, relative to |slope| w;
+- noise: the spread (max - min) of the RMS over u = 0, 1e-10, ..., 4e-10, relative to the
+  RMS: the solver's round-off floor in the geometry, which sets the smallest useful FD step.
+
+--solver: "simulator" (the `Simulator`'s ETDRK4 in absolute coordinates; AD in forward mode)
+or "modal" (`ModalSolver`, about the rigid rotation; AD in reverse mode, its custom VJP).
+--freeze-modes (simulator): keep the nominal geometry's modes, damping and so propagators
+(a diagnostic: the noise floor is the propagators' round-off acting on the absolute
+rotations; docs/calibration.md).
 
 The discretisations: "default" (512 GMS phases per mesh, steps of at most 10 us: the
 Simulator's defaults) and "refined" (4096 phases, 1 us). The GMS tables hold cell means
@@ -45,7 +54,7 @@ def _richardson(fn, h):
 
 
 def sweep(config: str, params, half_width: float, points: int, grade=None, channel: str = "vertical",
-          fd_steps=(1e-4,)) -> list[dict]:
+          fd_steps=(1e-4,), solver: str = "simulator", freeze: bool = False) -> list[dict]:
     import diffrax
     import jax
     import jax.numpy as jnp
@@ -57,26 +66,51 @@ def sweep(config: str, params, half_width: float, points: int, grade=None, chann
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
+    import equinox as eqx
+
+    from gearjax.dynamics.modal import ModalSolver
+
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=(channel,), phase="nominal",
                     adjoint=diffrax.ForwardMode(), **CONFIGS[config])
+    modal = ModalSolver(sim) if solver == "modal" else None
+    nominal = sim.system
+
+    def solve(system, exc=None):
+        if modal is None:
+            return sim.with_system(system)(40.0, 10.0, exc)[0]
+        return modal.with_system(system)(jnp.array([40.0]), jnp.array([10.0]),
+                                         None if exc is None else tuple(jax.tree_util.tree_map(lambda a: a[None], e)
+                                                                        for e in exc))[0, 0]
+
+    def geometry(vals):
+        s = with_geometry(nominal, train, **vals)
+        if freeze:
+            s = eqx.tree_at(lambda x: (x.C, x.modal_omega, x.modal_phi, x.modal_c), s,
+                            (nominal.C, nominal.modal_omega, nominal.modal_phi, nominal.modal_c))
+        return s
 
     keys = draw_keys(3, np.arange(2))
 
     def rms(name, u):
         vals = {name: getattr(cfg, name) * (1.0 + u)}
-        s = sim.with_system(with_geometry(sim.system, train, **vals))
+        s = geometry(vals)
         if grade is None:
-            return jnp.std(s(40.0, 10.0)[0])
+            return jnp.std(solve(s))
         exc = geometry_excitations(train, keys, ProfileErrorSpec(grade=grade), **vals)
-        return jnp.mean(jax.vmap(lambda e: jnp.std(s(40.0, 10.0, (e,))[0]))(exc))
+        return jnp.mean(jax.vmap(lambda e: jnp.std(solve(s, (e,))))(exc))
 
     rows = []
     us = np.linspace(-half_width, half_width, points)
     for name in params:
         f = jax.jit(lambda u, n=name: rms(n, u))
-        ad = float(jax.jit(lambda u, n=name: jax.jvp(lambda x: rms(n, x), (u,), (1.0,))[1])(0.0))
+        if modal is None:
+            ad = float(jax.jit(lambda u, n=name: jax.jvp(lambda x: rms(n, x), (u,), (1.0,))[1])(0.0))
+        else:
+            ad = float(jax.jit(jax.grad(lambda u, n=name: rms(n, u)))(0.0))
         fd = {f"fd_{h:g}": _richardson(lambda d: float(f(d)), h) for h in fd_steps}
-        row = {"config": config, "channel": channel, "grade": grade, "param": name, "rms": float(f(0.0)), "ad": ad,
+        tiny = np.array([float(f(k * 1e-10)) for k in range(5)])
+        row = {"config": config, "solver": solver + (" (modes frozen)" if freeze else ""), "channel": channel,
+               "grade": grade, "param": name, "rms": float(f(0.0)), "noise": float(np.ptp(tiny) / abs(tiny[0])), "ad": ad,
                **fd, **{f"|ad-fd_{h:g}|/|ad|": abs(ad - fd[f"fd_{h:g}"]) / abs(ad) for h in fd_steps}}
         if points > 0:
             vals = np.array([float(f(u)) for u in us])
@@ -99,6 +133,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fd-steps", default="1e-4", help="relative FD steps (comma separated)")
     ap.add_argument("--configs", default="default,refined")
     ap.add_argument("--grade", type=int, default=None, help="2 draws of this DIN 3962 grade (default: ideal gears)")
+    ap.add_argument("--solver", default="simulator", choices=("simulator", "modal"))
+    ap.add_argument("--freeze-modes", action="store_true", help="simulator: the nominal geometry's propagators")
     a = ap.parse_args(argv)
     params = a.params.split(",")
     for p in params:
@@ -118,8 +154,12 @@ def main(argv=None) -> int:
         except ValueError as e:
             ap.error(f"--grade: {e}")
     steps = tuple(float(h) for h in a.fd_steps.split(","))
-    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade, a.channel, steps)]
+    if a.freeze_modes and a.solver != "simulator":
+        ap.error("--freeze-modes: only with --solver simulator")
+    rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade, a.channel, steps, a.solver,
+                                              a.freeze_modes)]
     report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points, "channel": a.channel,
+                                        "solver": a.solver, "freeze_modes": a.freeze_modes,
                                         "configs": {c: CONFIGS[c] for c in configs}})
     return 0
 

@@ -1,7 +1,8 @@
 """A stage's geometry as traced parameters (issue 17 item 1, geometry class): the traced
 system and excitation equal a fresh assembly of the train with that geometry, and the
 gradients with respect to module, helix angle, face width, pressure angle and tip relief
-through the GMS, the assembly and the modes equal central finite differences to 1e-4."""
+through the GMS, the assembly and the modes, and through the `ModalSolver` as well, equal
+central finite differences to 1e-4."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 
 from _fd import richardson
 from gearjax.dynamics.assembly import assemble
+from gearjax.dynamics.modal import ModalSolver
 from gearjax.dynamics.simulate import Simulator
 from gearjax.dynamics.traced_geometry import GEOMETRY_PARAMS, geometry_excitations, with_geometry
 from gearjax.mesh.deviations import ProfileErrorSpec
@@ -95,3 +97,40 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
         fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 3e-3 if k.startswith("tip_relief") else 1e-4)
         assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
         assert abs(fd) > 1e-5, k                         # every parameter moves the features
+
+
+def test_geometry_gradients_through_the_modal_solver():
+    """d RMS / d u of the mesh force (khk with tip relief, ideal gears, 40 rps, 10 N m, 0.01 s
+    at 40 kHz after 0.01 s), module, helix angle, face width and pressure angle each at nominal
+    x (1 + u), through the GMS, the assembly, the modes and the `ModalSolver` (reverse mode,
+    its custom VJP): AD = Richardson central differences (steps 4e-4 and 2e-4) to 1e-4.
+    Measured (`python scripts/geometry_gradients.py --solver modal --channel mesh_force_0
+    --configs default --points 0 --fd-steps 1e-4,4e-4`): 4e-8 (module) to 2e-5 (pressure angle)
+    apart. The ModalSolver integrates about the rigid rotation, so its RMS moves by only ~2e-9
+    (relative) over geometry steps of 1e-10, and at 2e-4 that noise costs ~1e-5 of the
+    difference quotient; Richardson removes the h^2 truncation (plain central differences at
+    1e-4 are 1.6e-4 off for the face width). The `Simulator`'s ETDRK4 carries the absolute
+    rotations (~5 rad here), on which its propagators' round-off (changed at random by any
+    change of the modes) leaves a ~2e-6 noise floor: there this comparison fails
+    (docs/calibration.md). The tip relief moves this RMS by only 3.5e-4 of it per unit of u,
+    which that floor hides; its gradients are checked through the GMS and the modes above."""
+    train = get_train("khk", tip_relief=True)
+    cfg = train.stages[0].geometry
+    names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"]
+    nom = {k: getattr(cfg, k) for k in names}
+    sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("mesh_force_0",),
+                    phase="nominal")
+    solver = ModalSolver(sim)
+
+    def rms(u):
+        s = with_geometry(sim.system, train, **{k: nom[k] * (1.0 + u[i]) for i, k in enumerate(names)})
+        return jnp.std(solver.with_system(s)(jnp.array([40.0]), jnp.array([10.0]))[0, 0])
+
+    vg = jax.jit(jax.value_and_grad(rms))           # one program: its value is the FD's function
+    r0, g = vg(jnp.zeros(len(names)))
+    assert 1.0 < float(r0) < 4.0                    # N: the mesh force's fluctuation at 10 N m (mean ~266 N)
+    for i, k in enumerate(names):
+        e = np.eye(len(names))[i]
+        fd = richardson(lambda d: float(vg(jnp.asarray(d * e))[0]), 4e-4)
+        assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
+        assert abs(fd) > 0.1, k                     # N per unit of u: every parameter moves the RMS
