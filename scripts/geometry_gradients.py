@@ -22,9 +22,9 @@ is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a swee
 
 --solver: "simulator" (the `Simulator`'s ETDRK4 in absolute coordinates; AD in forward mode)
 or "modal" (`ModalSolver`, about the rigid rotation; AD in reverse mode, its custom VJP).
---freeze-modes (simulator): keep the nominal geometry's modes, damping and so propagators
-(a diagnostic: the noise floor is the propagators' round-off acting on the absolute
-rotations; docs/calibration.md).
+--freeze-modes (simulator; pressure angle and tip relief only, which leave the masses as they
+are): keep the nominal geometry's modes, damping and so propagators (a diagnostic: the noise
+floor is the propagators' round-off acting on the absolute rotations; docs/calibration.md).
 
 The discretisations: "default" (512 GMS phases per mesh, steps of at most 10 us: the
 Simulator's defaults) and "refined" (4096 phases, 1 us). The GMS tables hold cell means
@@ -156,6 +156,10 @@ def main(argv=None) -> int:
     steps = tuple(float(h) for h in a.fd_steps.split(","))
     if a.freeze_modes and a.solver != "simulator":
         ap.error("--freeze-modes: only with --solver simulator")
+    moved = [p for p in params if p in ("module_mm", "helix_angle_deg", "face_width_mm")]
+    if a.freeze_modes and moved:
+        ap.error(f"--freeze-modes: {moved[0]} changes the wheels' masses, which frozen modes would contradict "
+                 f"(valid: pressure_angle_deg, tip_relief_length_mm, tip_relief_depth_um)")
     rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade, a.channel, steps, a.solver,
                                               a.freeze_modes)]
     report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points, "channel": a.channel,
