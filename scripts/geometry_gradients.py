@@ -24,13 +24,15 @@ is set to p0 (1 + u) through `with_geometry`, and the RMS is evaluated on a swee
 or "modal" (`ModalSolver`, about the rigid rotation; AD in reverse mode, its custom VJP).
 --freeze-modes (simulator; pressure angle and tip relief only, which leave the masses as they
 are): keep the nominal geometry's modes, damping and so propagators (a diagnostic: the noise
-floor is the propagators' round-off acting on the absolute rotations; docs/calibration.md).
+floor was the propagators' round-off acting on the absolute rotations, before the Simulator
+integrated about the rigid rotation; docs/calibration.md).
 
 The discretisations: "default" (512 GMS phases per mesh, steps of at most 10 us: the
 Simulator's defaults) and "refined" (4096 phases, 1 us). The GMS tables hold cell means
 (`GMSOptions(sampling="cell")`), which move continuously with the contact boundaries; what
-is left rough is the solver's discretisation (unresolved high modes at 10 us) and the modal
-propagators' round-off (docs/calibration.md). AD is the exact derivative of the discrete
+is left rough is the solver's discretisation (unresolved high modes at 10 us) and the cell
+means' second derivative, which jumps where a kink of the slice stiffness crosses a cell edge
+(docs/calibration.md). AD is the exact derivative of the discrete
 model at the point; where the roughness is large, that derivative is not the continuous
 model's.
 """

@@ -125,7 +125,7 @@ def test_energy_conserved_exactly_in_the_lti_case():
     exponential itself, from the closed-form modal propagators), so there is no truncation
     error for any step: the default step and its half both conserve it. (An explicit RK4 at
     these steps would be unstable: the tilt modes are at ~270 kHz.) The solver's order is
-    shown on a time-varying case in `test_fourth_order_on_time_varying_stiffness`."""
+    shown on a time-varying case in `test_convergence_on_time_varying_stiffness`."""
     s = _constant_gms(assemble(get_train("bgu_spur_17_38"), zeta=0.0))
     n = s.n
     f = np.zeros(n)
@@ -140,10 +140,18 @@ def test_energy_conserved_exactly_in_the_lti_case():
         assert np.max(np.abs(e / float(_energy(s, y0)) - 1)) < 1e-6
 
 
-def test_fourth_order_on_time_varying_stiffness():
+def test_convergence_on_time_varying_stiffness():
     """Time-varying (helical, smooth-mode) GMS at 40 rps over 10 ms: the RMS error of the
-    mesh deflection against a 512-step solution falls with the step at a fitted order in
-    [3.7, 4.3] over three halvings (2 -> 16 steps per 100 us sample). The GMS table has
+    mesh deflection against a 1024-step solution falls with the step at a fitted order in
+    [1.9, 2.5] over four halvings (2 -> 32 steps per 100 us sample), and at 8 steps (12.5 us,
+    near the default 10 us) it is below 5e-4 of the deflection's fluctuation (measured:
+    order 2.15, 3.3e-4). Order 2 is the worst-case stiff order of Cox & Matthews' ETDRK4
+    (Hochbruck & Ostermann 2005, "Explicit exponential Runge-Kutta methods for semilinear
+    parabolic problems", SIAM J. Numer. Anal. 43(3): it meets the stiff order conditions in
+    full only up to order 2), which shows
+    here because the stiff modes (75-270 kHz) are driven by the time-varying stiffness. (Integrated in absolute coordinates, before, the error
+    was larger at every step, 4.4e-7 m at one step against 1.2e-9 m now, and came out of
+    order 4: the rigid rotation's own truncation, which hid this one.) The GMS table has
     4096 points per mesh period so that its linear-interpolation kinks stay below the
     errors measured."""
     s = assemble(get_train("khk"), n_phase=4096)
@@ -153,12 +161,13 @@ def test_fourth_order_on_time_varying_stiffness():
     y0 = jnp.concatenate([x0, v0])
     h0 = np.asarray(s.meshes[0].h0)
     d = {}
-    for steps in (2, 4, 8, 16, 512):
+    for steps in (2, 4, 8, 16, 32, 1024):
         _, ys = integrate(model, y0, 0.0, 10_000.0, 100, steps)
         d[steps] = np.asarray(ys[:, :s.n]) @ h0
-    err = [np.sqrt(np.mean((d[k] - d[512]) ** 2)) for k in (2, 4, 8, 16)]
-    order = -np.polyfit(np.log([2.0, 4.0, 8.0, 16.0]), np.log(err), 1)[0]
-    assert 3.7 <= order <= 4.3
+    err = {k: np.sqrt(np.mean((d[k] - d[1024]) ** 2)) for k in (2, 4, 8, 16, 32)}
+    order = -np.polyfit(np.log(list(err)), np.log(list(err.values())), 1)[0]
+    assert 1.9 <= order <= 2.5
+    assert err[8] < 5e-4 * np.std(d[1024])
 
 
 def test_against_an_independent_integrator():

@@ -99,38 +99,47 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
         assert abs(fd) > 1e-5, k                         # every parameter moves the features
 
 
-def test_geometry_gradients_through_the_modal_solver():
+@pytest.mark.parametrize("solver", ["modal", "simulator"])
+def test_geometry_gradients_through_the_solver(solver):
     """d RMS / d u of the mesh force (khk with tip relief, ideal gears, 40 rps, 10 N m, 0.01 s
     at 40 kHz after 0.01 s), module, helix angle, face width and pressure angle each at nominal
-    x (1 + u), through the GMS, the assembly, the modes and the `ModalSolver` (reverse mode,
-    its custom VJP): AD = Richardson central differences (steps 4e-4 and 2e-4) to 1e-4.
-    Measured (`python scripts/geometry_gradients.py --solver modal --channel mesh_force_0
-    --configs default --points 0 --fd-steps 1e-4,4e-4`): 4e-8 (module) to 2e-5 (pressure angle)
-    apart. The ModalSolver integrates about the rigid rotation, so its RMS moves by only ~2e-9
-    (relative) over geometry steps of 1e-10, and at 2e-4 that noise costs ~1e-5 of the
-    difference quotient; Richardson removes the h^2 truncation (plain central differences at
-    1e-4 are 1.6e-4 off for the face width). The `Simulator`'s ETDRK4 carries the absolute
-    rotations (~5 rad here), on which its propagators' round-off (changed at random by any
-    change of the modes) leaves a ~2e-6 noise floor: there this comparison fails
-    (docs/calibration.md). The tip relief moves this RMS by only 3.5e-4 of it per unit of u,
-    which that floor hides; its gradients are checked through the GMS and the modes above."""
+    x (1 + u), through the GMS, the assembly, the modes and the solver: the `ModalSolver`
+    (reverse mode, its custom VJP) or the `Simulator`'s ETDRK4 (forward mode, as the
+    calibration's solves): AD = Richardson central differences (steps 1e-4 and 5e-5) to 1e-4.
+    Measured (`python scripts/geometry_gradients.py --solver S --channel mesh_force_0 --configs
+    default --points 0 --fd-steps 1e-4,4e-4`): 2e-8 (module) to 5e-5 (pressure angle) apart
+    with either solver. Both integrate about the rigid rotation, so the RMS moves by only
+    2e-9 to 1e-8 (relative) over geometry steps of 1e-10, ~1e-5 of the difference quotient at
+    5e-5; Richardson removes the h^2 truncation (plain central differences at 1e-4 are 1.6e-4
+    off for the face width). Integrated in absolute coordinates (the rotations, ~5 rad here, in
+    the state), the propagators' round-off had left a 1e-6 noise floor, and AD and FD were
+    2e-4 to 3e-2 apart (docs/calibration.md). The tip relief moves this RMS by only 3.5e-4 of
+    it per unit of u, which even that floor hides (FD resolves it to 1e-3); its gradients are
+    checked through the GMS and the modes above."""
+    import diffrax
+
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
     names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"]
     nom = {k: getattr(cfg, k) for k in names}
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("mesh_force_0",),
-                    phase="nominal")
-    solver = ModalSolver(sim)
+                    phase="nominal", adjoint=diffrax.ForwardMode())
+    modal = ModalSolver(sim) if solver == "modal" else None
 
     def rms(u):
         s = with_geometry(sim.system, train, **{k: nom[k] * (1.0 + u[i]) for i, k in enumerate(names)})
-        return jnp.std(solver.with_system(s)(jnp.array([40.0]), jnp.array([10.0]))[0, 0])
+        if modal is None:
+            return jnp.std(sim.with_system(s)(40.0, 10.0)[0])
+        return jnp.std(modal.with_system(s)(jnp.array([40.0]), jnp.array([10.0]))[0, 0])
 
-    vg = jax.jit(jax.value_and_grad(rms))           # one program: its value is the FD's function
-    r0, g = vg(jnp.zeros(len(names)))
-    assert 1.0 < float(r0) < 4.0                    # N: the mesh force's fluctuation at 10 N m (mean ~266 N)
+    if modal is None:
+        f, g = jax.jit(rms), jax.jit(jax.jacfwd(rms))(jnp.zeros(len(names)))
+    else:                                           # one program: its value is the FD's function
+        vg = jax.jit(jax.value_and_grad(rms))
+        f, g = (lambda u: vg(u)[0]), vg(jnp.zeros(len(names)))[1]
+    assert 1.0 < float(f(jnp.zeros(len(names)))) < 4.0     # N: the mesh force's fluctuation (mean ~266 N)
     for i, k in enumerate(names):
         e = np.eye(len(names))[i]
-        fd = richardson(lambda d: float(vg(jnp.asarray(d * e))[0]), 4e-4)
+        fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 1e-4)
         assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
         assert abs(fd) > 0.1, k                     # N per unit of u: every parameter moves the RMS

@@ -5,14 +5,17 @@ The system is split as y' = L y + N(t, y), y = [x, v]:
   damping. It is integrated exactly (matrix exponentials, computed once and shared by
   a batch), so the stiff modes (tilts at 69.6 kHz in the reference rig, ~270 kHz with
   disc inertias) set no stability limit;
-- N holds what varies: the motor torque, the brake load, and the mesh force's
-  departure from its mean, -h0 (F_c - k_mean delta) with F_c = k_m(tau) (delta + e)
+- N holds what varies: the brake load (and, about the rigid rotation, which is how the
+  state is carried, the inertia of a speed profile's acceleration; the motor drive cancels
+  there), and the mesh force's departure from its mean, -h0 (F_c - k_mean delta) with F_c = k_m(tau) (delta + e)
   (optionally clipped at 0: contact loss), the phase tau following the pinion's
   rotation state.
 
 `ETDRK4` is a diffrax solver (Cox & Matthews 2002, "Exponential time differencing for
-stiff systems", J. Comput. Phys. 176: fourth-order exponential Runge-Kutta), with the
-phi-functions from one augmented matrix exponential (Al-Mohy & Higham 2011, Thm. 2.1).
+stiff systems", J. Comput. Phys. 176: fourth-order exponential Runge-Kutta; its stiff order
+is 2, Hochbruck & Ostermann 2005, which is what tests/test_dynamics.py measures on a
+time-varying GMS), with the phi-functions from one augmented matrix exponential (Al-Mohy &
+Higham 2011, Thm. 2.1). The state is carried about the rigid rotation (`integrate`).
 Fixed steps aligned with the output sampling (`StepTo`) keep gradients exact (the
 `ConstantStepSize` + `SaveAt(ts)` combination, whose reverse-mode gradients were 1-2 %
 off finite differences with diffrax 0.7.2, is avoided).
@@ -271,13 +274,16 @@ class ETDRK4(diffrax.AbstractSolver):
 
 def integrate(model: OdeModel, y0, t_start: float, fs: float, n_out: int, steps_per_sample: int,
               solver=None, adjoint: Optional[diffrax.AbstractAdjoint] = None,
-              mats: Optional[ETDMatrices] = None):
+              mats: Optional[ETDMatrices] = None, relative: bool = False):
     """Solve from t = 0 and return the states (n_out, 2n) at t_start + k / fs.
 
     Fixed steps h = 1 / (fs * steps_per_sample) from 0 (t_start must be a whole number
     of output periods). `solver=None` uses ETDRK4 on the split system; any other
-    diffrax solver integrates the full vector field `model.rhs` on the same grid.
-    Static arguments: t_start, fs, n_out, steps_per_sample (Python numbers).
+    diffrax solver integrates the full vector field on the same grid. Either carries the
+    state about the rigid rotation, y - y_r(t) (`OdeModel.rigid_state`: its round-off
+    then does not grow with the rotation angle); relative: return that state, else the
+    absolute one. y0 is absolute. Static arguments: t_start, fs, n_out, steps_per_sample
+    (Python numbers).
     """
     n_lead = int(round(t_start * fs))
     if abs(n_lead - t_start * fs) > 1e-6:
@@ -292,12 +298,14 @@ def integrate(model: OdeModel, y0, t_start: float, fs: float, n_out: int, steps_
             raise ValueError(f"mats were built for the step h = {mats.h:g} s, but this grid steps "
                              f"h = {h:g} s (fs = {fs:g} Hz, {steps_per_sample} steps per sample)")
         solver = ETDRK4(mats=mats)
-        term = diffrax.ODETerm(model.g)
+        term = diffrax.ODETerm(model.g_relative)
     else:
-        term = diffrax.ODETerm(model.rhs)
+        term = diffrax.ODETerm(model.rhs_relative)
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
-    sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=grid[-1], dt0=None, y0=y0,
+    sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=grid[-1], dt0=None, y0=y0 - model.rigid_state(0.0),
                               saveat=diffrax.SaveAt(ts=t_out),
                               stepsize_controller=diffrax.StepTo(ts=grid), adjoint=adjoint,
                               max_steps=n_total + 1)
-    return t_out, sol.ys
+    if relative:
+        return t_out, sol.ys
+    return t_out, sol.ys + jax.vmap(model.rigid_state)(t_out)

@@ -1,13 +1,15 @@
 """The time-varying part of the model (paper Eq. 1): drive, brake load and mesh forces.
 
-The system is integrated as y' = L y + N(t, y), y = [x, v] (see `etdrk4.py`); `OdeModel`
-gives N's generalised force and the full vector field.
+The system is integrated as y' = L y + N(t, y), y = [x, v] about the rigid rotation (see
+`etdrk4.py`); `OdeModel` gives N's generalised force (`g_relative`) and the full vector
+field (`rhs`, absolute; `rhs_relative`).
 """
 from __future__ import annotations
 
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._interp import periodic_interp
@@ -147,15 +149,65 @@ class OdeModel(eqx.Module):
             info.append((k, d, Fc))
         return total, info
 
-    def g(self, t, y, args=None):
-        """N's generalised force g for ETDRK4, as [0, g] (2n,): external + mesh + K_mesh_mean x."""
+    # ------------------------------------------------------ about the rigid rotation
+    # The integrators carry y~ = y - y_r(t), y_r = [theta_m r, theta_m' r] (r = speed_ratio):
+    # the state then stays microns and microradians, where the absolute one grows with the
+    # rotation (2 pi n t rad) and the propagators' round-off, acting on it, left a drift
+    # (a noise ~1e-6 of an RMS under any change of the modes; docs/calibration.md). Since
+    # K0 r = motor_k e_motor and h . r = 0 (assembly), the motor drive and the mean mesh
+    # stiffness cancel on y_r exactly and are left out; what y_r leaves is the brake, the
+    # inertia of an accelerating rotation (-M r theta_m'') and, in the "absolute" damping
+    # frame, the drag -C r theta_m'.
+
+    def motor_rates(self, t):
+        """(theta_m', theta_m'') [rad/s, rad/s^2]; theta_m'' is None at a constant speed."""
+        if not isinstance(self.speed_hz, SpeedProfile):
+            return 2.0 * jnp.pi * self.speed_hz, None
+        t = jnp.asarray(t, jnp.float64)
+        n, dn = jax.jvp(self.speed_hz.speed_rps, (t,), (jnp.ones_like(t),))
+        return 2.0 * jnp.pi * n, 2.0 * jnp.pi * dn
+
+    def rigid_state(self, t):
+        """y_r(t) = [theta_m(t) r, theta_m'(t) r] (2n,)."""
+        r = self.system.speed_ratio
+        return jnp.concatenate([self.motor_angle(t) * r, self.motor_rates(t)[0] * r])
+
+    def external_relative(self, t):
+        """The generalised force left on y~ by the external ones (see above)."""
+        s = self.system
+        w, dw = self.motor_rates(t)
+        f = jnp.zeros(s.n) if dw is None else -(s.mass * s.speed_ratio) * dw
+        if s.damping_frame != "elastic":
+            f = f - s.C @ (w * s.speed_ratio)
+        sign = jnp.sign(s.speed_ratio[s.brake_dof])
+        f = f.at[s.brake_dof].add(-sign * self.brake_torque(t))
+        return f if self.forcing is None else f + self.forcing(t)
+
+    def g_relative(self, t, yr, args=None):
+        """`g` of the state about the rigid rotation, y~ (2n,): [0, g~] for ETDRK4, with
+        L y~ the linear part (the mesh forces see the absolute state y~ + y_r)."""
         n = self.system.n
-        x = y[:n]
-        fm, _ = self.mesh_forces(x, t)
+        u = yr[:n]
+        fm, _ = self.mesh_forces(u + self.motor_angle(t) * self.system.speed_ratio, t)
         lin = jnp.zeros(n)
         for m in self.system.meshes:
-            lin = lin + m.k_mean * (m.h0 * (m.h0 @ x) + m.ez2 * m.h1 * (m.h1 @ x))
-        return jnp.concatenate([jnp.zeros(n), self.external(t) + fm + lin])
+            lin = lin + m.k_mean * (m.h0 * (m.h0 @ u) + m.ez2 * m.h1 * (m.h1 @ u))
+        return jnp.concatenate([jnp.zeros(n), self.external_relative(t) + fm + lin])
+
+    def rhs_relative(self, t, yr, args=None):
+        """Full vector field of y~ (for general diffrax solvers)."""
+        s = self.system
+        n = s.n
+        u, du = yr[:n], yr[n:]
+        fm, _ = self.mesh_forces(u + self.motor_angle(t) * s.speed_ratio, t)
+        acc = (self.external_relative(t) + fm - s.K0 @ u - s.C @ du) / s.mass
+        return jnp.concatenate([du, acc])
+
+    def acceleration(self, t, yr):
+        """Absolute accelerations (n,) from y~: x~'' + r theta_m''."""
+        acc = self.rhs_relative(t, yr)[self.system.n:]
+        dw = self.motor_rates(t)[1]
+        return acc if dw is None else acc + self.system.speed_ratio * dw
 
     def rhs(self, t, y, args=None):
         """Full first-order vector field y' = f(t, y) (for general diffrax solvers)."""

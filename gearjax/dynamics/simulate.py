@@ -348,14 +348,15 @@ class Simulator(eqx.Module):
                          contact_loss=self.contact_loss, phase=self.phase)
         x0, v0 = static_equilibrium(model)
         q, fs_f = self.oversample, self.fs_hz * self.oversample
-        t, ys = integrate(model, jnp.concatenate([x0, v0]), self.n_lead_fine / fs_f, fs_f, self.n_out_fine,
-                          self.steps, mats=self.mats, adjoint=self.adjoint)
+        t, yr = integrate(model, jnp.concatenate([x0, v0]), self.n_lead_fine / fs_f, fs_f, self.n_out_fine,
+                          self.steps, mats=self.mats, adjoint=self.adjoint, relative=True)
         n = system.n
-        acc = jax.vmap(lambda tt, yy: model.rhs(tt, yy)[n:])(t, ys)
+        acc = jax.vmap(model.acceleration)(t, yr)
         lin = acc @ self.rows.T
         if q > 1:                     # accelerations low-passed; the states at the output instants
             lin = decimate_centred(lin.T, q, (True,) * lin.shape[1], self.n_out).T
-            t, ys = t[HALF_PERIODS * q::q][:self.n_out], ys[HALF_PERIODS * q::q][:self.n_out]
+            t, yr = t[HALF_PERIODS * q::q][:self.n_out], yr[HALF_PERIODS * q::q][:self.n_out]
+        ys = yr + jax.vmap(model.rigid_state)(t)        # absolute states (speeds, angles, mesh forces)
         out = []
         for nm in self.channel_names:
             if nm in self.linear_channels:
