@@ -149,9 +149,9 @@ def test_convergence_on_time_varying_stiffness():
     (Hochbruck & Ostermann 2005, "Explicit exponential Runge-Kutta methods for semilinear
     parabolic problems", SIAM J. Numer. Anal. 43(3): it meets the stiff order conditions in
     full only up to order 2), which shows
-    here because the stiff modes (75-270 kHz) are driven by the time-varying stiffness. (Integrated in absolute coordinates, before, the error
-    was larger at every step, 4.4e-7 m at one step against 1.2e-9 m now, and came out of
-    order 4: the rigid rotation's own truncation, which hid this one.) The GMS table has
+    here because the stiff modes (75-270 kHz) are driven by the time-varying stiffness. (Integrated in absolute coordinates, before, f457853, the
+    same computation gave larger errors at every step, 1.2e-8 m at 2 steps against 3.1e-10 m
+    now, at an order near 4: the rigid rotation's own truncation, which hid this one.) The GMS table has
     4096 points per mesh period so that its linear-interpolation kinks stay below the
     errors measured."""
     s = assemble(get_train("khk"), n_phase=4096)
