@@ -58,20 +58,18 @@ def _richardson(fn, h):
 def sweep(config: str, params, half_width: float, points: int, grade=None, channel: str = "vertical",
           fd_steps=(1e-4,), solver: str = "simulator", freeze: bool = False) -> list[dict]:
     import diffrax
+    import equinox as eqx
     import jax
     import jax.numpy as jnp
 
     from gearjax import Simulator, get_train
+    from gearjax.dynamics.modal import ModalSolver
     from gearjax.dynamics.traced_geometry import geometry_excitations, with_geometry
     from gearjax.mesh.deviations import ProfileErrorSpec
     from gearjax.random import draw_keys
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
-    import equinox as eqx
-
-    from gearjax.dynamics.modal import ModalSolver
-
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=(channel,), phase="nominal",
                     adjoint=diffrax.ForwardMode(), **CONFIGS[config])
     modal = ModalSolver(sim) if solver == "modal" else None

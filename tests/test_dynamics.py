@@ -148,11 +148,11 @@ def test_convergence_on_time_varying_stiffness():
     order 2.15, 3.3e-4). Order 2 is the worst-case stiff order of Cox & Matthews' ETDRK4
     (Hochbruck & Ostermann 2005, "Explicit exponential Runge-Kutta methods for semilinear
     parabolic problems", SIAM J. Numer. Anal. 43(3): it meets the stiff order conditions in
-    full only up to order 2), which shows
-    here because the stiff modes (75-270 kHz) are driven by the time-varying stiffness. (Integrated in absolute coordinates, before, f457853, the
-    same computation gave larger errors at every step, 1.2e-8 m at 2 steps against 3.1e-10 m
-    now, at an order near 4: the rigid rotation's own truncation, which hid this one.) The GMS table has
-    4096 points per mesh period so that its linear-interpolation kinks stay below the
+    full only up to order 2), which shows here because the stiff modes (75-270 kHz) are
+    driven by the time-varying stiffness. (Integrated in absolute coordinates, before,
+    f457853, the same computation gave larger errors at every step, 1.2e-8 m at 2 steps
+    against 3.1e-10 m now, at an order near 4: the rigid rotation's own truncation, which hid
+    this one.) The GMS table has 4096 points per mesh period so that its linear-interpolation kinks stay below the
     errors measured."""
     s = assemble(get_train("khk"), n_phase=4096)
     model = OdeModel(system=s, speed_hz=jnp.asarray(40.0), load_nm=jnp.asarray(10.0), excitations=(None,),

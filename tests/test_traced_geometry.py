@@ -1,8 +1,9 @@
 """A stage's geometry as traced parameters (issue 17 item 1, geometry class): the traced
 system and excitation equal a fresh assembly of the train with that geometry, and the
 gradients with respect to module, helix angle, face width, pressure angle and tip relief
-through the GMS, the assembly and the modes, and through the `ModalSolver` as well, equal
-central finite differences to 1e-4."""
+through the GMS, the assembly and the modes, and (module, helix angle, face width, pressure
+angle) through the `ModalSolver` and the `Simulator` as well, equal central finite
+differences to 1e-4."""
 import jax
 import jax.numpy as jnp
 import numpy as np

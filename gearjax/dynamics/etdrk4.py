@@ -7,8 +7,8 @@ The system is split as y' = L y + N(t, y), y = [x, v]:
   disc inertias) set no stability limit;
 - N holds what varies: the brake load (and, about the rigid rotation, which is how the
   state is carried, the inertia of a speed profile's acceleration; the motor drive cancels
-  there), and the mesh force's departure from its mean, -h0 (F_c - k_mean delta) with F_c = k_m(tau) (delta + e)
-  (optionally clipped at 0: contact loss), the phase tau following the pinion's
+  there), and the mesh force's departure from its mean, -h0 (F_c - k_mean delta) with
+  F_c = k_m(tau) (delta + e) (optionally clipped at 0: contact loss), the phase tau following the pinion's
   rotation state.
 
 `ETDRK4` is a diffrax solver (Cox & Matthews 2002, "Exponential time differencing for

@@ -172,6 +172,10 @@ class OdeModel(eqx.Module):
         r = self.system.speed_ratio
         return jnp.concatenate([self.motor_angle(t) * r, self.motor_rates(t)[0] * r])
 
+    def absolute_position(self, t, u):
+        """x = u + theta_m(t) r (n,): what the mesh forces see."""
+        return u + self.motor_angle(t) * self.system.speed_ratio
+
     def external_relative(self, t):
         """The generalised force left on y~ by the external ones (see above)."""
         s = self.system
@@ -188,7 +192,7 @@ class OdeModel(eqx.Module):
         L y~ the linear part (the mesh forces see the absolute state y~ + y_r)."""
         n = self.system.n
         u = yr[:n]
-        fm, _ = self.mesh_forces(u + self.motor_angle(t) * self.system.speed_ratio, t)
+        fm, _ = self.mesh_forces(self.absolute_position(t, u), t)
         lin = jnp.zeros(n)
         for m in self.system.meshes:
             lin = lin + m.k_mean * (m.h0 * (m.h0 @ u) + m.ez2 * m.h1 * (m.h1 @ u))
@@ -199,7 +203,7 @@ class OdeModel(eqx.Module):
         s = self.system
         n = s.n
         u, du = yr[:n], yr[n:]
-        fm, _ = self.mesh_forces(u + self.motor_angle(t) * s.speed_ratio, t)
+        fm, _ = self.mesh_forces(self.absolute_position(t, u), t)
         acc = (self.external_relative(t) + fm - s.K0 @ u - s.C @ du) / s.mass
         return jnp.concatenate([du, acc])
 

@@ -124,7 +124,6 @@ def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple
     return rows, tuple(special)
 
 
-@typing.final
 def _check_adjoint(adjoint) -> None:
     """None or a diffrax adjoint, else a ValueError naming the parameter."""
     if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
@@ -132,6 +131,7 @@ def _check_adjoint(adjoint) -> None:
                          f"{type(adjoint).__name__}")
 
 
+@typing.final
 class Simulator(eqx.Module):
     """Compiled-once simulation of one train at one sampling rate and duration.
 
