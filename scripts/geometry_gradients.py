@@ -2,10 +2,10 @@
 
 Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
        [--points 9] [--configs default,refined] [--grade 7] [--channel mesh_force_0] [--fd-steps 1e-4,1e-3]
-       [--solver simulator|modal] [--freeze-modes]
+       [--solver simulator|modal] [--freeze-modes] [--load-nm 10]
 
 khk with tip relief, ideal gears (--grade G: 2 DIN G draws, their excitation traced by
-`geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m, the RMS (standard
+`geometry_excitations`, the RMS averaged over the draws), 40 rps, 10 N m (--load-nm), the RMS (standard
 deviation) of a channel (--channel: default the vertical acceleration; "mesh_force_0" the
 mesh force, "dte_0" the transmission error) over 0.01 s at 40 kHz after 0.01 s of settling
 (`Simulator(phase="nominal")`). Each geometry parameter p
@@ -56,7 +56,7 @@ def _richardson(fn, h):
 
 
 def sweep(config: str, params, half_width: float, points: int, grade=None, channel: str = "vertical",
-          fd_steps=(1e-4,), solver: str = "simulator", freeze: bool = False) -> list[dict]:
+          fd_steps=(1e-4,), solver: str = "simulator", freeze: bool = False, load_nm: float = 10.0) -> list[dict]:
     import diffrax
     import equinox as eqx
     import jax
@@ -77,8 +77,8 @@ def sweep(config: str, params, half_width: float, points: int, grade=None, chann
 
     def solve(system, exc=None):
         if modal is None:
-            return sim.with_system(system)(40.0, 10.0, exc)[0]
-        return modal.with_system(system)(jnp.array([40.0]), jnp.array([10.0]),
+            return sim.with_system(system)(40.0, load_nm, exc)[0]
+        return modal.with_system(system)(jnp.array([40.0]), jnp.array([load_nm]),
                                          None if exc is None else tuple(jax.tree_util.tree_map(lambda a: a[None], e)
                                                                         for e in exc))[0, 0]
 
@@ -135,6 +135,7 @@ def main(argv=None) -> int:
     ap.add_argument("--grade", type=int, default=None, help="2 draws of this DIN 3962 grade (default: ideal gears)")
     ap.add_argument("--solver", default="simulator", choices=("simulator", "modal"))
     ap.add_argument("--freeze-modes", action="store_true", help="simulator: the nominal geometry's propagators")
+    ap.add_argument("--load-nm", type=float, default=10.0, help="brake torque [N m] (default 10)")
     a = ap.parse_args(argv)
     params = a.params.split(",")
     for p in params:
@@ -161,9 +162,9 @@ def main(argv=None) -> int:
         ap.error(f"--freeze-modes: {moved[0]} changes the wheels' masses, which frozen modes would contradict "
                  f"(valid: pressure_angle_deg, tip_relief_length_mm, tip_relief_depth_um)")
     rows = [r for c in configs for r in sweep(c, params, a.half_width, a.points, a.grade, a.channel, steps, a.solver,
-                                              a.freeze_modes)]
+                                              a.freeze_modes, a.load_nm)]
     report("geometry_gradients", rows, {"half_width": a.half_width, "points": a.points, "channel": a.channel,
-                                        "solver": a.solver, "freeze_modes": a.freeze_modes,
+                                        "solver": a.solver, "freeze_modes": a.freeze_modes, "load_nm": a.load_nm,
                                         "configs": {c: CONFIGS[c] for c in configs}})
     return 0
 

@@ -1,9 +1,10 @@
 """A stage's geometry as traced parameters (issue 17 item 1, geometry class): the traced
 system and excitation equal a fresh assembly of the train with that geometry, and the
 gradients with respect to module, helix angle, face width, pressure angle and tip relief
-through the GMS, the assembly and the modes, and (module, helix angle, face width, pressure
-angle) through the `ModalSolver` and the `Simulator` as well, equal central finite
-differences to 1e-4."""
+through the GMS, the assembly and the modes, and through the `ModalSolver` and the
+`Simulator` as well, equal central finite differences to 1e-4 (the tip relief's through the
+solver along its tangent of the system: its effect on the RMS is below FD's reach in u)."""
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -100,13 +101,25 @@ def test_geometry_gradients_through_gms_assembly_and_modes():
         assert abs(fd) > 1e-5, k                         # every parameter moves the features
 
 
+def _along(s0, tangent, eps):
+    """The system s0 + eps * tangent (the float leaves that the geometry moves)."""
+    def move(a, t):
+        return a if a is None or t is None else a + eps * t
+
+    dyn, static = eqx.partition(s0, eqx.is_inexact_array)
+    moved = jax.tree_util.tree_map(move, dyn, eqx.filter(tangent, eqx.is_inexact_array), is_leaf=lambda x: x is None)
+    return eqx.combine(moved, static)
+
+
 @pytest.mark.parametrize("solver", ["modal", "simulator"])
 def test_geometry_gradients_through_the_solver(solver):
     """d RMS / d u of the mesh force (khk with tip relief, ideal gears, 40 rps, 10 N m, 0.01 s
-    at 40 kHz after 0.01 s), module, helix angle, face width and pressure angle each at nominal
-    x (1 + u), through the GMS, the assembly, the modes and the solver: the `ModalSolver`
-    (reverse mode, its custom VJP) or the `Simulator`'s ETDRK4 (forward mode, as the
-    calibration's solves): AD = Richardson central differences (steps 1e-4 and 5e-5) to 1e-4.
+    at 40 kHz after 0.01 s), module, helix angle, face width, pressure angle, tip relief depth
+    and length each at nominal x (1 + u), through the GMS, the assembly, the modes and the
+    solver: the `ModalSolver` (reverse mode, its custom VJP) or the `Simulator`'s ETDRK4
+    (forward mode, as the calibration's solves).
+
+    The first four: AD = Richardson central differences in u (steps 1e-4 and 5e-5) to 1e-4.
     Measured (`python scripts/geometry_gradients.py --solver S --channel mesh_force_0 --configs
     default --points 0 --fd-steps 1e-4,4e-4`): 2e-8 (module) to 5e-5 (pressure angle) apart
     with either solver. Both integrate about the rigid rotation, so the RMS moves by only
@@ -114,33 +127,54 @@ def test_geometry_gradients_through_the_solver(solver):
     5e-5; Richardson removes the h^2 truncation (plain central differences at 1e-4 are 1.6e-4
     off for the face width). Integrated in absolute coordinates (the rotations, ~5 rad here, in
     the state), the propagators' round-off had left a 1e-6 noise floor, and AD and FD were
-    2e-4 to 3e-2 apart (docs/calibration.md). The tip relief moves this RMS by only 3.5e-4 of
-    it per unit of u, which even that floor hides (FD resolves it to 1e-3); its gradients are
-    checked through the GMS and the modes above."""
+    2e-4 to 3e-2 apart (docs/calibration.md).
+
+    The tip relief moves this RMS by only 3e-4 of it per unit of u, so differences in u stay
+    at that floor (steps 0.03-0.2 of the relief: 5e-6 to 3e-4 off, `geometry_gradients.py
+    --params tip_relief_depth_um,tip_relief_length_mm --fd-steps 3e-2,1e-1,2e-1`). Its
+    end-to-end AD is checked as the chain it is: the system's tangent in u (AD through the
+    GMS, assembly and modes, = FD in `test_geometry_gradients_through_gms_assembly_and_modes`)
+    times the solver's derivative along it, here = Richardson differences along the straight
+    line s0 + eps * tangent (steps 1 and 0.5, where the RMS moves 4e-4 of itself and its
+    round-off is 2e-10): measured 5.5e-7 (depth) and 6.1e-7 (length) apart with the
+    `Simulator`, 1.8e-9 and 1.2e-9 with the `ModalSolver`."""
     import diffrax
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
-    names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"]
+    names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg", "tip_relief_depth_um",
+             "tip_relief_length_mm"]
     nom = {k: getattr(cfg, k) for k in names}
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("mesh_force_0",),
                     phase="nominal", adjoint=diffrax.ForwardMode())
     modal = ModalSolver(sim) if solver == "modal" else None
 
-    def rms(u):
-        s = with_geometry(sim.system, train, **{k: nom[k] * (1.0 + u[i]) for i, k in enumerate(names)})
+    def system(u):
+        return with_geometry(sim.system, train, **{k: nom[k] * (1.0 + u[i]) for i, k in enumerate(names)})
+
+    def solve_rms(s):
         if modal is None:
             return jnp.std(sim.with_system(s)(40.0, 10.0)[0])
         return jnp.std(modal.with_system(s)(jnp.array([40.0]), jnp.array([10.0]))[0, 0])
 
+    def rms(u):
+        return solve_rms(system(u))
+
+    u0 = jnp.zeros(len(names))
     if modal is None:
-        f, g = jax.jit(rms), jax.jit(jax.jacfwd(rms))(jnp.zeros(len(names)))
+        f, g = jax.jit(rms), jax.jit(jax.jacfwd(rms))(u0)
     else:                                           # one program: its value is the FD's function
         vg = jax.jit(jax.value_and_grad(rms))
-        f, g = (lambda u: vg(u)[0]), vg(jnp.zeros(len(names)))[1]
-    assert 1.0 < float(f(jnp.zeros(len(names)))) < 4.0     # N: the mesh force's fluctuation (mean ~266 N)
+        f, g = (lambda u: vg(u)[0]), vg(u0)[1]
+    assert 1.0 < float(f(u0)) < 4.0                 # N: the mesh force's fluctuation (mean ~266 N)
+    line = jax.jit(lambda eps, s0, tangent: solve_rms(_along(s0, tangent, eps)))
     for i, k in enumerate(names):
         e = np.eye(len(names))[i]
-        fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 1e-4)
+        if k.startswith("tip_relief"):
+            s0, tangent = eqx.filter_jvp(system, (u0,), (jnp.asarray(e),))
+            fd = richardson(lambda d: float(line(d, s0, tangent)), 1.0)
+            assert abs(fd) > 3e-4, k                # N per unit of u (measured 5.8e-4, 7.1e-4)
+        else:
+            fd = richardson(lambda d: float(f(jnp.asarray(d * e))), 1e-4)
+            assert abs(fd) > 0.1, k                 # N per unit of u: every parameter moves the RMS
         assert float(g[i]) == pytest.approx(fd, rel=1e-4), (k, float(g[i]), fd)
-        assert abs(fd) > 0.1, k                     # N per unit of u: every parameter moves the RMS
