@@ -46,7 +46,12 @@ Writes gearjax/data/phm09_fit.json (the fit, the geometry scan, identifiability,
 ratios and leave-one-speed-out).
 
     python scripts/calibrate_phm09.py [--out FIT.json] [--order-weight W[,W...]] [--modules ...]
-        [--helices ...] [--face-widths ...] [--no-loso] [--light-torque T]
+        [--helices ...] [--face-widths ...] [--no-loso] [--light-torque T] [--rms-without-orders 7,8,9]
+
+--rms-without-orders K,...: a diagnostic (write it elsewhere with --out): the RMS targets, fitted
+and predicted, leave those orders' lines out (measured: sqrt(rms^2 - sum amp^2 / 2); simulated:
+the same with the model's line amplitudes); leave-one-speed-out then predicts that quantity
+through the loss's own predictions at the fold's parameters, with the total RMS beside it.
 """
 from __future__ import annotations
 
@@ -89,8 +94,8 @@ def config(a) -> CalibrationConfig:
         oversample=a.oversample, draws=a.draws, seed=0, torques={HEAVY: T_HEAVY, LIGHT: 0.15 * T_HEAVY if light is None else light},
         hold_torques=(HEAVY,) if light is None else (HEAVY, LIGHT), bounds=BOUNDS,
         start={"damping": 0.05, "gain": 1.0, "noise": 0.05, "path_hz": 900.0, "path_zeta": 0.05, "path_gain": 1.0},
-        orders=a.orders, order_weight=a.order_weight, damping_groups=a.damping_groups, method="profile",
-        max_iter=a.max_iter, progress=False)
+        orders=a.orders, order_weight=a.order_weight, rms_without_orders=a.rms_without_orders,
+        damping_groups=a.damping_groups, method="profile", max_iter=a.max_iter, progress=False)
 
 
 def path_starts(cfg: CalibrationConfig, pairs: bool) -> list:
@@ -145,6 +150,24 @@ def fit_all(problems: list, cfg: CalibrationConfig, grid: list, tags: list, log=
             f"{time.perf_counter() - t1:.1f} s")
         out.append((res, sc, g, p))
     return out, wall
+
+
+def held_out_without_lines(full, fold_result, geometry: dict, speed: float) -> dict:
+    """(label, channel) -> (measured, predicted) RMS [g] without the lines of
+    `rms_without_orders` at the held-out speed: the fold's parameters on a problem of every
+    speed at the fold's geometry (`full.with_geometry`), through the loss's own predictions
+    (the simulated lines taken out as in the fit; the same draws)."""
+    prob = full.with_geometry(geometry)
+    x = np.array([fold_result.values[n] for n in prob.names])
+    u = prob.to_u(x)
+    lr = np.asarray(prob.objective.predictions(u, prob.gram(u))[0])
+    t = prob.targets
+    out = {}
+    for i, pt in t.points.iterrows():
+        if float(pt.speed_rps) == float(speed):
+            for c, ch in enumerate(t.channels):
+                out[(pt.load_label, ch)] = (math.exp(t.log_rms[i, c]), math.exp(lr[i, c]))
+    return out
 
 
 def order_table(prob, res) -> pd.DataFrame:
@@ -213,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--max-iter", type=int, default=15)
     ap.add_argument("--no-loso", action="store_true")
     ap.add_argument("--no-path", action="store_true", help="no transmission-path resonance (the fit before it)")
+    ap.add_argument("--rms-without-orders", default="",
+                    help="orders (of --orders) whose lines are taken out of the RMS, measured and simulated "
+                         "(a diagnostic: e.g. 7,8,9, the stage-2 mesh line the model cannot make)")
     ap.add_argument("--light-torque", type=float, default=None,
                     help="hold the light label's torque at this value [N m at the output] (default: free)")
     return ap
@@ -226,6 +252,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     if a.light_torque is not None and not lo <= a.light_torque <= hi:
         ap.error(f"--light-torque = {a.light_torque:g} is outside its valid range [{lo:g}, {hi:g}] N m")
     a.orders = _floats(a.orders)
+    a.rms_without_orders = _floats(a.rms_without_orders)
+    missing = [k for k in a.rms_without_orders if k not in a.orders]
+    if missing:
+        ap.error(f"--rms-without-orders: order {missing[0]:g} is not one of --orders ({', '.join(f'{k:g}' for k in a.orders)})")
     w = _floats(a.order_weight)
     a.order_weight = w[0] if len(w) == 1 else w
     return a
@@ -266,7 +296,7 @@ def main(argv=None):
     out = {"assumptions": {
         "T_output_nm_heavy_label_held": T_HEAVY, "heavy_label": HEAVY, "bounds": BOUNDS,
         "geometry_grid": axes,
-        "orders": a.orders, "order_weight": a.order_weight,
+        "orders": a.orders, "order_weight": a.order_weight, "rms_without_orders": a.rms_without_orders,
         "measured_rms": "rms_g of phm09_measured.csv (mean removed, 0-33 kHz)",
         "speed": "nominal speed (30/40/50 Hz) used in the model; measured is 0.2-1.3 % lower"},
         "geometry_scan": scan.to_dict(orient="records"), "identifiability": ident,
@@ -278,13 +308,21 @@ def main(argv=None):
             model = r2.model()
             te = df[df["nominal_speed_hz"] == s_out].groupby(["load_label", "channel"])["rms_g"] \
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))
+            without = held_out_without_lines(problems[0], r2, g2, s_out) if a.rms_without_orders else None
             for lab in (HEAVY, LIGHT):
                 p = model.predict_rms(float(s_out), load_label=lab, draws=a.draws, seed=0)
                 for ch in CHANNELS:
                     m = te[(lab, ch)]
-                    loso.append({"left_out_speed_hz": float(s_out), "load_label": lab, "channel": ch,
-                                 "geometry": g2, "measured_rms_g": m, "predicted_rms_g": p[ch],
-                                 "rel_error": p[ch] / m - 1, "log_error": math.log(p[ch] / m)})
+                    row = {"left_out_speed_hz": float(s_out), "load_label": lab, "channel": ch,
+                           "geometry": g2, "measured_rms_g": m, "predicted_rms_g": p[ch],
+                           "rel_error": p[ch] / m - 1, "log_error": math.log(p[ch] / m)}
+                    if without is not None:              # the diagnostic's own quantity first
+                        mw, pw = without[(lab, ch)]
+                        row = {**{k: row[k] for k in ("left_out_speed_hz", "load_label", "channel", "geometry")},
+                               "measured_rms_g": mw, "predicted_rms_g": pw, "rel_error": pw / mw - 1,
+                               "log_error": math.log(pw / mw), "measured_total_rms_g": m,
+                               "predicted_total_rms_g": p[ch], "total_rel_error": p[ch] / m - 1}
+                    loso.append(row)
             print(f"LOSO {s_out:g} Hz: fit loss {r2.loss:.3g}; " +
                   ", ".join(f"{k}={v:.3g}" for k, v in r2.values.items()), flush=True)
         ld = pd.DataFrame(loso)

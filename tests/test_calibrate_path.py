@@ -210,3 +210,41 @@ def test_loss_skips_orders_of_weight_zero_without_changing_its_value(synthetic):
             assert loss > 1.01 * rms_part
         else:
             assert loss == pytest.approx(rms_part, rel=1e-6)
+
+
+def test_rms_without_orders_takes_the_same_lines_out_of_both_sides(synthetic):
+    """rms_without_orders = (17,) (the spur pair's mesh line): the measured RMS that the model
+    made at TRUTH, less its order-17 line (amp^2 / 2, 0-peak), is what the loss predicts at
+    TRUTH less the model's line (mean_draws |A|^2 / 2, before gain and floor): residuals 0 to
+    1e-6 (an error in either side's convention, amplitude or power, leaves a residual of the
+    line's share, 1e-5 to 2 % of these RMS); AD = Richardson FD (1e-4) through
+    the changed predictions; refused: an order not among `orders`, and lines that carry the
+    whole RMS."""
+    import copy
+
+    from gearjax.calibrate import Targets, load_measured
+
+    prob, meas = synthetic
+    tg = Targets.from_table(load_measured(meas, CH, ORDERS), CH, ORDERS, rms_without=(17.0,))
+    p2 = copy.copy(prob)
+    p2.targets = tg
+    p2.objective = Objective(tg, prob.params, prob.split_terms, 0.5, prob.held_torques)
+    x = np.array([TRUTH[n] for n in prob.names])
+    u = prob.to_u(x)
+    st = prob.gram(u)
+    assert np.max(np.abs(np.asarray(p2.objective.residuals(u, st)))) < 1e-6
+    drop = 1.0 - np.exp(np.asarray(p2.objective.predictions(u, st)[0]) - np.asarray(prob.objective.predictions(u, st)[0]))
+    assert drop.min() > 0 and drop.max() > 0.01, drop    # measured: 1.1e-5 to 2.3 % of the RMS
+    u1 = jnp.asarray(prob.to_u(x * 1.1))
+    _, g = p2.value_and_grad(u1)
+    h = 1e-2
+    for name in ("error_scale", "path_hz_vertical", "path_gain_horizontal"):
+        i = p2.names.index(name)
+        d = lambda hh: (float(p2.loss(u1.at[i].add(hh))) - float(p2.loss(u1.at[i].add(-hh)))) / (2 * hh)  # noqa: E731
+        fd = (4 * d(h / 2) - d(h)) / 3
+        assert abs(float(g[i]) - fd) <= 1e-4 * abs(fd), (name, float(g[i]), fd)
+    with pytest.raises(ValueError, match=r"rms_without_orders: order 8 is not one of orders \(17, 34\)"):
+        CalibrationConfig(**BASE, rms_without_orders=(8.0,)).check()
+    loud = meas.assign(amp_o17=2.0 * meas["rms_g"])
+    with pytest.raises(ValueError, match="rms_without_orders: the lines of orders 17 carry all of rms_g"):
+        Targets.from_table(load_measured(loud, CH, ORDERS), CH, ORDERS, rms_without=(17.0,))

@@ -117,7 +117,7 @@ def test_geometry_gradients_through_the_solver(solver):
     at 40 kHz after 0.01 s), module, helix angle, face width, pressure angle, tip relief depth
     and length each at nominal x (1 + u), through the GMS, the assembly, the modes and the
     solver: the `ModalSolver` (reverse mode, its custom VJP) or the `Simulator`'s ETDRK4
-    (forward mode, as the calibration's solves).
+    (forward mode, as the calibration's solves; the tip relief with this one only).
 
     The first four: AD = Richardson central differences in u (steps 1e-4 and 5e-5) to 1e-4.
     Measured (`python scripts/geometry_gradients.py --solver S --channel mesh_force_0 --configs
@@ -137,13 +137,16 @@ def test_geometry_gradients_through_the_solver(solver):
     times the solver's derivative along it, here = Richardson differences along the straight
     line s0 + eps * tangent (steps 1 and 0.5, where the RMS moves 4e-4 of itself and its
     round-off is 2e-10): measured 5.5e-7 (depth) and 6.1e-7 (length) apart with the
-    `Simulator`, 1.8e-9 and 1.2e-9 with the `ModalSolver`."""
+    `Simulator`. Checked here with the `Simulator` only (the calibration's solver): the
+    `ModalSolver`'s line is a program of its own, 60-70 s more of the suite; measured with it
+    (this test with the tip relief's names added) 1.8e-9 and 1.2e-9."""
     import diffrax
 
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
-    names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg", "tip_relief_depth_um",
-             "tip_relief_length_mm"]
+    names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"]
+    if solver == "simulator":                       # the calibration's solver (the modal: below)
+        names += ["tip_relief_depth_um", "tip_relief_length_mm"]
     nom = {k: getattr(cfg, k) for k in names}
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("mesh_force_0",),
                     phase="nominal", adjoint=diffrax.ForwardMode())

@@ -81,8 +81,11 @@ class CalibrationConfig:
     band_hz: optional (lo, hi) band of the RMS [Hz]; orders: input-shaft orders whose
     amplitudes are targets (amp_o<K>), weighted by order_weight (one number, or one per order:
     0 reports an order without fitting it); method: "adam", "lbfgs"
-    or "profile"; learning_rate (adam), max_iter, tol (relative loss decrease), patience
-    (iterations without it) of the early stopping; progress: a progress bar.
+    or "profile"; rms_without_orders: orders (each one of `orders`) whose lines are taken out
+    of the RMS, measured and simulated alike (RMS^2 - sum A^2 / 2: a diagnostic for a line
+    the model cannot make, e.g. PHM09's stage-2 mesh, docs/calibration.md); learning_rate
+    (adam), max_iter, tol (relative loss decrease), patience (iterations without it) of the
+    early stopping; progress: a progress bar.
     """
 
     preset: str = "khk"
@@ -107,6 +110,7 @@ class CalibrationConfig:
     band_hz: Optional[tuple] = None
     orders: tuple = ()
     order_weight: Union[float, tuple] = 1.0
+    rms_without_orders: tuple = ()
     method: str = "adam"
     learning_rate: float = 0.05
     max_iter: int = 300
@@ -138,6 +142,10 @@ class CalibrationConfig:
         _checks.flag("progress", self.progress)
         if self.orders:
             _checks.number_list("orders", list(self.orders), 0.0, None, lo_open=True)
+        missing = [k for k in self.rms_without_orders if k not in self.orders]
+        if missing:
+            raise ValueError(f"rms_without_orders: order {missing[0]:g} is not one of orders "
+                             f"({', '.join(f'{k:g}' for k in self.orders) or 'none'}); its amplitude is needed")
         if self.band_hz is not None:
             band = _checks.number_list("band_hz", list(self.band_hz), 0.0, None, unique=False)
             if len(band) != 2 or not band[0] < band[1]:

@@ -8,7 +8,8 @@ H = 1), the gains g_c and the noise floors n_c: RMS^2 = g_c^2 mean_draws(P_H(c_p
 amplitude A = g_c sqrt(mean_draws |A_H(c_p)|^2) (`Spectra.moments`). The loss is the
 mean squared log-RMS residual over (point, channel) plus the mean over order targets of
 `order_weight` (per order) times the squared log-amplitude residual (scaled to the same
-count).
+count). With `rms_without_orders` the RMS leaves out those orders' lines, mean square
+mean_draws |A_H|^2 / 2 each (the measured ones: amp^2 / 2), before the gain and the floor.
 """
 from __future__ import annotations
 
@@ -57,6 +58,7 @@ class Objective(eqx.Module):
     split_terms: bool = eqx.field(static=True)
     order_weight: tuple = eqx.field(static=True)         # per order
     held_torques: tuple = eqx.field(static=True)         # (label, N m) pairs held fixed (free torque)
+    rms_without: tuple = eqx.field(static=True)          # positions of the orders taken out of the RMS
 
     def __init__(self, targets: Targets, params: Parameters, split_terms: bool, order_weight: float = 1.0,
                  held_torques: Optional[dict] = None):
@@ -75,6 +77,7 @@ class Objective(eqx.Module):
         ow = order_weight if isinstance(order_weight, (tuple, list)) else (order_weight,) * len(targets.orders)
         self.order_weight = tuple(float(w) for w in ow)
         self.held_torques = tuple(sorted((str(k), float(t)) for k, t in (held_torques or {}).items()))
+        self.rms_without = tuple(targets.orders.index(k) for k in targets.rms_without)
 
     @property
     def n_rms(self) -> int:
@@ -115,7 +118,16 @@ class Objective(eqx.Module):
         orders: positions of the orders to predict (default all; (): log_amp None)."""
         v = {n: x[i] for i, n in enumerate(self.params.names)}
         c, g = self.coefficients(v)
-        pw, amp = st.moments(c, jnp.asarray(self.point_speed), self.path(v, st.freq_hz), orders)
+        speed, H = jnp.asarray(self.point_speed), self.path(v, st.freq_hz)
+        if self.rms_without:              # the lines' mean square |A|^2 / 2 out of the band power
+            want = tuple(range(len(self.order_weight))) if orders is None else tuple(orders)
+            need = tuple(sorted(set(want) | set(self.rms_without)))
+            pw, amp_all = st.moments(c, speed, H, need)
+            a2 = (jnp.abs(amp_all) ** 2).mean(axis=1)
+            pw = pw - 0.5 * sum(a2[..., need.index(o)] for o in self.rms_without)
+            amp = amp_all[..., jnp.asarray([need.index(o) for o in want], dtype=int)] if want else None
+        else:
+            pw, amp = st.moments(c, speed, H, orders)
         log_rms = 0.5 * jnp.log(g[None] ** 2 * pw + self.noise(v)[None] ** 2)
         if amp is None:
             return log_rms, None

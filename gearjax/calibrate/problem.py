@@ -97,7 +97,8 @@ class CalibrationProblem:
         spec = ProfileErrorSpec(grade=cfg.grade, source=cfg.source)
         df = load_measured(measured, cfg.channels, cfg.orders)
         chans = _channels(cfg, train, df)
-        targets = Targets.from_table(df, chans, cfg.orders, cfg.torques, free_torque="torque" in cfg.free)
+        targets = Targets.from_table(df, chans, cfg.orders, cfg.torques, free_torque="torque" in cfg.free,
+                                     rms_without=cfg.rms_without_orders)
         held = _held_torques(cfg, targets.labels)
         names = expand_free(cfg.free, chans, tuple(lab for lab in targets.labels if lab not in held),
                             cfg.damping_groups)
@@ -165,7 +166,8 @@ class CalibrationProblem:
         (reuses the basis and the compiled loss; for synthetic studies and resampling)."""
         cfg = self.config
         df = load_measured(measured, self.channels, cfg.orders)
-        targets = Targets.from_table(df, self.channels, cfg.orders, cfg.torques, free_torque="torque" in cfg.free)
+        targets = Targets.from_table(df, self.channels, cfg.orders, cfg.torques, free_torque="torque" in cfg.free,
+                                     rms_without=cfg.rms_without_orders)
         if targets.speeds != self.targets.speeds or targets.labels != self.targets.labels:
             raise ValueError("with_measured: speeds and load labels must match the problem's")
         new = copy.copy(self)

@@ -2,7 +2,9 @@
 
 Fit JSON keys: preset, grade, source, fs_hz, duration_s, settle_s, max_step_us,
 oversample, geometry (overrides on every stage; {} = the preset's), hold_torques, draws,
-seed, band_hz, orders, free, method; the model: damping_frame ("elastic" or "absolute";
+seed, band_hz, orders, rms_without_orders (orders whose lines the fitted RMS leaves out: a
+diagnostic fit's; the points' RMS are then those, `calibrated_model` still simulates the
+whole signal; absent in fits before it: none), free, method; the model: damping_frame ("elastic" or "absolute";
 fits without the key were made before it existed, with "absolute" damping: the only
 frame then, `LEGACY_DAMPING_FRAME`), damping (a number, or one per group with
 damping_groups), error_scales {f_Ha, f_f, random}, gain / noise_g {channel: value},
@@ -131,7 +133,8 @@ class CalibrationResult:
             "fs_hz": cfg.fs_hz, "duration_s": cfg.duration_s, "settle_s": cfg.settle_s,
             "max_step_us": cfg.max_step_us, "oversample": cfg.oversample, "geometry": check_geometry(cfg.geometry),
             "hold_torques": list(cfg.hold_torques), "draws": cfg.draws, "seed": cfg.seed, "band_hz": cfg.band_hz,
-            "orders": list(cfg.orders), "order_weight": cfg.order_weight, "free": list(cfg.free),
+            "orders": list(cfg.orders), "order_weight": cfg.order_weight,
+            "rms_without_orders": list(cfg.rms_without_orders), "free": list(cfg.free),
             "method": cfg.method,
             "damping_frame": self.damping_frame or train_for(cfg.preset, cfg.damping_frame,
                                                              cfg.geometry).rig.damping_frame,

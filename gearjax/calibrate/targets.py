@@ -97,7 +97,8 @@ class Targets:
 
     log_rms: (P, C) log measured RMS, NaN where absent; log_amp: (P, C, O) log order
     amplitudes; point_speed / point_label: indices into speeds / labels per point;
-    loads: (P,) brake torque [N m] per point, or None when the torques are free.
+    loads: (P,) brake torque [N m] per point, or None when the torques are free;
+    rms_without: the orders whose lines log_rms leaves out (sqrt(RMS^2 - sum A^2 / 2)).
     """
 
     table: pd.DataFrame
@@ -111,12 +112,14 @@ class Targets:
     point_speed: np.ndarray
     point_label: np.ndarray
     loads: Optional[np.ndarray]
+    rms_without: tuple = ()
 
     @classmethod
     def from_table(cls, df: pd.DataFrame, channels: tuple, orders: tuple = (), torques: Optional[dict] = None,
-                   free_torque: bool = False) -> "Targets":
+                   free_torque: bool = False, rms_without: tuple = ()) -> "Targets":
         """df: a `load_measured` table; torques: N m per label (used when the table has no
-        load_nm and the torques are not free)."""
+        load_nm and the torques are not free); rms_without: orders (of `orders`) whose
+        lines (0-peak amplitude A: mean square A^2 / 2) are taken out of the RMS."""
         df = df[df["channel"].isin(channels)].reset_index(drop=True)
         speeds = tuple(sorted(set(float(s) for s in df["speed_rps"])))
         labels = tuple(sorted(set(df["load_label"])))
@@ -127,13 +130,19 @@ class Targets:
         log_amp = np.full((len(points), len(channels), len(orders)), np.nan)
         for _, r in df.iterrows():
             i, c = pidx[(float(r.speed_rps), r.load_label)], channels.index(r.channel)
-            log_rms[i, c] = math.log(r.rms_g)
+            ms = r.rms_g ** 2 - sum(r[f"amp_o{k:g}"] ** 2 / 2 for k in rms_without)
+            if ms <= 0:
+                raise ValueError(f"rms_without_orders: the lines of orders {', '.join(f'{k:g}' for k in rms_without)} "
+                                 f"carry all of rms_g = {r.rms_g:g} g ({r.speed_rps:g} rps, {r.load_label}, "
+                                 f"{r.channel}); the RMS without them is not positive")
+            log_rms[i, c] = 0.5 * math.log(ms)
             log_amp[i, c] = [math.log(r[f"amp_o{k:g}"]) for k in orders]
         return cls(table=df, channels=tuple(channels), orders=tuple(orders), speeds=speeds, labels=labels,
                    points=points, log_rms=log_rms, log_amp=log_amp,
                    point_speed=np.array([speeds.index(float(s)) for s in points["speed_rps"]]),
                    point_label=np.array([labels.index(lab) for lab in points["load_label"]]),
-                   loads=None if free_torque else _point_loads(df, points, labels, torques))
+                   loads=None if free_torque else _point_loads(df, points, labels, torques),
+                   rms_without=tuple(float(k) for k in rms_without))
 
     def torque_start(self, torques: Optional[dict] = None) -> dict:
         """torque_<label> -> start [N m]: torques, else the mean load_nm of the label."""
