@@ -130,8 +130,9 @@ def test_geometry_gradients_through_the_solver(solver):
     2e-4 to 3e-2 apart (docs/calibration.md).
 
     The tip relief moves this RMS by only 3e-4 of it per unit of u, so differences in u stay
-    at that floor (steps 0.03-0.2 of the relief: 5e-6 to 3e-4 off, `geometry_gradients.py
-    --params tip_relief_depth_um,tip_relief_length_mm --fd-steps 3e-2,1e-1,2e-1`). Its
+    at that floor (steps 0.03-0.2 of the relief: 5e-6 to 3e-4 off on the transmission error's
+    RMS, `geometry_gradients.py --params tip_relief_depth_um,tip_relief_length_mm --channel
+    dte_0 --fd-steps 3e-2,1e-1,2e-1`). Its
     end-to-end AD is checked as the chain it is: the system's tangent in u (AD through the
     GMS, assembly and modes, = FD in `test_geometry_gradients_through_gms_assembly_and_modes`)
     times the solver's derivative along it, here = Richardson differences along the straight
@@ -145,7 +146,7 @@ def test_geometry_gradients_through_the_solver(solver):
     train = get_train("khk", tip_relief=True)
     cfg = train.stages[0].geometry
     names = ["module_mm", "helix_angle_deg", "face_width_mm", "pressure_angle_deg"]
-    if solver == "simulator":                       # the calibration's solver (the modal: below)
+    if solver == "simulator":                       # the calibration's solver (the modal's: docstring)
         names += ["tip_relief_depth_um", "tip_relief_length_mm"]
     nom = {k: getattr(cfg, k) for k in names}
     sim = Simulator(train, fs_hz=40_000.0, duration_s=0.01, settle_s=0.01, channels=("mesh_force_0",),
