@@ -253,11 +253,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         ap.error(f"--light-torque = {a.light_torque:g} is outside its valid range [{lo:g}, {hi:g}] N m")
     a.orders = _floats(a.orders)
     a.rms_without_orders = _floats(a.rms_without_orders)
-    missing = [k for k in a.rms_without_orders if k not in a.orders]
-    if missing:
-        ap.error(f"--rms-without-orders: order {missing[0]:g} is not one of --orders ({', '.join(f'{k:g}' for k in a.orders)})")
     w = _floats(a.order_weight)
     a.order_weight = w[0] if len(w) == 1 else w
+    try:                                   # the configuration's own checks, before any work
+        config(a).check()
+    except ValueError as e:
+        ap.error(str(e))
     return a
 
 

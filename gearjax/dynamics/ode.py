@@ -98,6 +98,11 @@ class OdeModel(eqx.Module):
         f = f.at[s.motor_dof].add(s.motor_k * self.motor_angle(t))
         if s.damping_frame == "elastic":
             f = f + s.C @ (2.0 * jnp.pi * self.nominal_speed(t) * s.speed_ratio)
+        return self._with_load(f, t)
+
+    def _with_load(self, f, t):
+        """f plus the brake torque, opposing the brake DOF's rotation, and the added forcing."""
+        s = self.system
         sign = jnp.sign(s.speed_ratio[s.brake_dof])
         f = f.at[s.brake_dof].add(-sign * self.brake_torque(t))
         return f if self.forcing is None else f + self.forcing(t)
@@ -183,9 +188,7 @@ class OdeModel(eqx.Module):
         f = jnp.zeros(s.n) if dw is None else -(s.mass * s.speed_ratio) * dw
         if s.damping_frame != "elastic":
             f = f - s.C @ (w * s.speed_ratio)
-        sign = jnp.sign(s.speed_ratio[s.brake_dof])
-        f = f.at[s.brake_dof].add(-sign * self.brake_torque(t))
-        return f if self.forcing is None else f + self.forcing(t)
+        return self._with_load(f, t)
 
     def g_relative(self, t, yr, args=None):
         """`g` of the state about the rigid rotation, y~ (2n,): [0, g~] for ETDRK4, with
