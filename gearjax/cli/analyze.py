@@ -16,8 +16,8 @@ from typing import Optional
 import numpy as np
 import typer
 
-from .._io import check_output_path
 from .app import JsonOpt, echo_json, app
+from .paths import check_outputs
 
 
 def _phm09(path: Path, plot: Optional[Path]) -> dict:
@@ -113,8 +113,7 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
     file = Path(file)
     if not file.exists():
         raise ValueError(f"FILE {file}: not found")
-    if plot is not None:
-        check_output_path(plot, "--plot")
+    check_outputs([("--plot", plot, "figure")], [("FILE", file)])
     suffix = file.suffix.lower()
     if suffix in (".zip", ".txt"):
         reader = lambda: _phm09(file, plot)

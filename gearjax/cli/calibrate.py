@@ -7,8 +7,8 @@ from typing import List, Optional
 
 import typer
 
-from .._io import check_output_path
 from .app import JsonOpt, app, echo_json
+from .paths import check_outputs
 
 __all__ = ["calibrate", "plot_fit"]
 
@@ -63,6 +63,27 @@ def plot_fit(residuals, path) -> None:
     save_figure(fig, path)
 
 
+def _check_measured(path: Path, cfg) -> None:
+    """Read and check the --measured table before any fitting: one line naming the option
+    and the problem (missing, empty, not a CSV, a column missing or out of range)."""
+    from ..calibrate.targets import load_measured
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--measured {path}: file not found")
+    if path.stat().st_size == 0:
+        raise ValueError(f"--measured {path}: the file is empty (expected a CSV table with a header row)")
+    try:
+        load_measured(path, channels=cfg.channels, orders=cfg.orders)
+    except (ValueError, OSError, KeyError) as e:      # pandas' parser errors are ValueErrors
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if msg.startswith("measured table: "):
+            msg = msg[len("measured table: "):]
+        elif msg.startswith("No columns to parse"):
+            msg = "no columns (expected a CSV table with a header row)"
+        raise ValueError(f"--measured {path}: {msg}") from None
+
+
 @app.command()
 def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HELP),
               preset: str = typer.Option("khk", "--preset", help="Train preset."),
@@ -95,17 +116,14 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
     """Calibrate a preset to measured RMS levels; writes the fit JSON."""
     from ..calibrate import CalibrationConfig, calibrate as _calibrate, jsonable
 
-    check_output_path(out, "--out")
-    if plot is not None:
-        check_output_path(plot, "--plot")
-    if not measured.is_file():
-        raise ValueError(f"--measured {measured}: file not found")
+    check_outputs([("--out", out, "json"), ("--plot", plot, "figure")], [("--measured", measured)])
     cfg = CalibrationConfig(preset=preset, free=_split(free), grade=grade, damping_frame=damping_frame, fs_hz=fs_hz,
                             duration_s=duration_s, settle_s=settle_s, draws=draws, seed=seed, method=method,
                             max_iter=max_iter, oversample=oversample, hold_torques=_split(hold_torque),
                             geometry=_parse_pairs(geometry, "--geometry", "FIELD=VALUE (e.g. module_mm=2.5)") or None,
                             torques=_parse_pairs(torque, "--torque", "LABEL=NM") or None, channels=_split(channels) or None,
                             orders=_orders(orders), progress=not as_json).check()
+    _check_measured(measured, cfg)
     res = _calibrate(measured, cfg)
     res.save(out)
     if plot is not None:

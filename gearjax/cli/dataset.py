@@ -17,6 +17,7 @@ from typing import Iterator, Optional
 import typer
 
 from .app import JsonOpt, app, echo_json
+from .paths import check_outputs
 
 __all__ = ["dataset"]
 
@@ -108,6 +109,7 @@ def dataset(spec: Optional[Path] = typer.Option(None, "--spec", help="Dataset sp
     from .. import datasets as D
 
     _check_modes(spec, out, chunk_size, resume, verify, repair, workers, scheduler)
+    check_outputs([("--out", out, "store")], [("--spec", spec)])
     if verify is not None:
         with _reporting(quiet) if repair else contextlib.nullcontext({}) as cb:
             report = D.verify(verify, repair=repair, workers=workers, scheduler=scheduler, **cb)

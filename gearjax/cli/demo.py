@@ -12,6 +12,7 @@ import typer
 
 from .._io import save_figure, write_json, write_npz
 from .app import JsonOpt, PresetOpt, app, echo_json
+from .paths import check_outputs
 
 __all__ = ["run_demo"]
 
@@ -60,8 +61,7 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
          fast: bool = typer.Option(False, "--fast", help="Short signals (0.05 s) for a quick check."),
          as_json: bool = JsonOpt):
     """The main job on the default preset: GMS, ideal and DIN7 signals, figures and a summary under OUT."""
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: exists and is not a directory")
+    check_outputs([("--out", out, "dir")])
     summary = run_demo(preset, out, duration_s=0.05 if fast else 0.2)
     if as_json:
         echo_json(summary)

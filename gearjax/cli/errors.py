@@ -6,14 +6,15 @@ from typing import List, Optional
 
 import typer
 
-from .._io import check_output_path
 from ..random import check_seed
+from .paths import check_outputs
 from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
 
 __all__ = ["tolerances", "errors"]
 
 
-@app.command(name="tolerances")
+# a negative number is read as a number (then refused or accepted by its range), not as an option
+@app.command(name="tolerances", context_settings={"ignore_unknown_options": True})
 def tolerances(grade: int = typer.Argument(..., help="Quality grade / class."),
                module_mm: float = typer.Argument(..., help="Normal module [mm]."),
                diameter_mm: float = typer.Argument(..., help="Reference diameter [mm]."),
@@ -57,10 +58,9 @@ def errors(preset: str = PresetOpt, stage: int = StageOpt,
     from ..mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
     from ..presets import get_preset, gms_options_for
 
+    check_outputs([("--plot", plot, "figure")])
     check_seed(seed)
     cfg = get_preset(preset, stage, **geometry.fields())
-    if plot is not None:
-        check_output_path(plot, "--plot")
     opts = gms_options_for(preset, mode=mode)
     opts.check_against(cfg)
     faults = ()

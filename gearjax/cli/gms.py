@@ -7,7 +7,7 @@ from typing import List, Optional
 import typer
 
 from .. import _checks
-from .._io import check_output_path
+from .paths import check_outputs
 from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
 
 
@@ -28,6 +28,7 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
         plot: Optional[Path] = typer.Option(None, "--plot", help="PNG figure."),
         as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
     """Gear mesh stiffness over one mesh cycle: min / max / mean [N/m]."""
+    check_outputs([("--out", out, "csv"), ("--plot", plot, "figure")])
     import numpy as np
 
     from .._io import write_csv
@@ -40,9 +41,6 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
         raise ValueError("--load-nm applies to crowned pairs only (--crowning-um > 0): the GMS does not depend on it")
     opts = gms_options_for(preset, mode=mode, slice_width_um=slice_width_um)
     opts.check_against(cfg)
-    for path, flag in ((out, "--out"), (plot, "--plot")):
-        if path is not None:
-            check_output_path(path, flag)
     if fault:
         return _faulty(preset, stage, cfg, opts, fault_options(cfg, fault), n_points, out, plot, as_json)
     tau, k = gms_cycle(cfg, opts, n_points, load_nm=load_nm)
@@ -68,12 +66,30 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
                    f"mean {res['gms_mean_N_per_m']:.5g} N/m  ({res['gms_mean_per_width_N_per_mm_um']:.3f} N/(mm um))")
 
 
-def fault_options(cfg, specs) -> tuple:
-    """The validated faults of repeated `--fault` specs on the stage `cfg` (before any work);
-    crowned pairs are refused."""
+def parse_fault_options(cfg, specs) -> tuple:
+    """The validated faults of repeated `--fault` specs on the stage `cfg` (before any work):
+    a bad one is one line naming `--fault` and the spec (a tooth out of the wheel's range
+    quotes that range)."""
     from ..mesh.faults import check_faults, parse_fault
 
-    faults = check_faults(cfg, [parse_fault(f) for f in specs])
+    faults = []
+    for spec in specs:
+        try:
+            faults.append(parse_fault(spec, cfg))
+        except ValueError as e:
+            msg = str(e)
+            head = f"fault spec {spec!r}: "
+            raise ValueError(f"--fault {spec!r}: {msg[len(head):] if msg.startswith(head) else msg}") from None
+    try:
+        return check_faults(cfg, faults)
+    except ValueError as e:
+        msg = str(e)
+        raise ValueError("--fault: " + (msg[len("faults: "):] if msg.startswith("faults: ") else msg)) from None
+
+
+def fault_options(cfg, specs) -> tuple:
+    """`parse_fault_options`, with crowned pairs refused (the faulty GMS is not crowned)."""
+    faults = parse_fault_options(cfg, specs)
     if cfg.crowning_um > 0:
         raise ValueError("--fault on a crowned pair (--crowning-um > 0) is not supported")
     return faults

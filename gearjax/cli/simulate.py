@@ -10,7 +10,7 @@ from typing import List, Optional
 
 import typer
 
-from .._io import check_output_path
+from .paths import check_outputs
 from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json, with_geometry_options
 
 __all__ = ["simulate"]
@@ -31,8 +31,9 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
              speed_fluct_pct: Optional[float] = typer.Option(
                  None, "--speed-fluct-pct", help="Random speed fluctuation, RMS [% of the mean speed] "
                                                  "(band-limited noise, seeded by --seed)."),
-             speed_fluct_bw_hz: float = typer.Option(10.0, "--speed-fluct-bw-hz",
-                                                     help="Bandwidth of the speed fluctuation [Hz]."),
+             speed_fluct_bw_hz: Optional[float] = typer.Option(
+                 None, "--speed-fluct-bw-hz", help="Bandwidth of the speed fluctuation [Hz] (default 10; needs "
+                                                   "--speed-fluct-pct)."),
              load_fluct_pct: Optional[float] = typer.Option(
                  None, "--load-fluct-pct", help="Brake-torque fluctuation [% of --load-nm]: the amplitude of a "
                                                 "sine with --load-fluct-order or --load-fluct-hz, else the RMS of "
@@ -41,13 +42,16 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                  None, "--load-fluct-order", help="Order of the load fluctuation [per input revolution]."),
              load_fluct_hz: Optional[float] = typer.Option(None, "--load-fluct-hz",
                                                            help="Frequency of the load fluctuation [Hz]."),
-             load_fluct_bw_hz: float = typer.Option(10.0, "--load-fluct-bw-hz",
-                                                    help="Bandwidth of the random load fluctuation [Hz]."),
+             load_fluct_bw_hz: Optional[float] = typer.Option(
+                 None, "--load-fluct-bw-hz", help="Bandwidth of the random load fluctuation [Hz] (default 10; "
+                                                  "needs --load-fluct-pct without --load-fluct-order/-hz)."),
              channels: Optional[str] = typer.Option(
                  None, "--channels", help="Output channels, comma-separated (default: the preset's), e.g. "
                                           "vertical,speed_in,tach (gearjax.dynamics.simulate: tach, tach_out "
                                           "are 0/5 V pulse trains)."),
-             tach_ppr: int = typer.Option(1, "--tach-ppr", help="Tach pulses per revolution."),
+             tach_ppr: Optional[int] = typer.Option(None, "--tach-ppr",
+                                                    help="Tach pulses per revolution (default 1; needs a tach "
+                                                         "channel in --channels)."),
              load_nm: Optional[float] = typer.Option(None, "--load-nm", help="Brake torque [N m] (default 10)."),
              load_label: Optional[str] = typer.Option(None, "--load-label",
                                                       help="With --params: a load label of the fit (e.g. High)."),
@@ -104,15 +108,10 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
              plot: Optional[Path] = typer.Option(None, "--plot", help="Figure (PNG): signal and spectrum."),
              as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
     """Simulate vibration signals; prints per-channel RMS [g]."""
-    from ..mesh.faults import parse_fault
-
-    faults = [parse_fault(f) for f in (fault or [])]
+    check_outputs([("--out", out, "npz"), ("--plot", plot, "figure")], _input_files(params, deviations, speed_profile))
     ecc, pitch, chain = _modulation_options(eccentricity_um, eccentricity_pinion_um, eccentricity_gear_um,
                                             eccentricity_phase_deg, pitch_grade, pitch_fpt_um, chain_resonance,
                                             snr_db, decimate, float32)
-    for path, flag in ((out, "--out"), (plot, "--plot")):
-        if path is not None:
-            check_output_path(path, flag)
     if params is not None:
         fixed = {"--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
                  "--fs": fs, "--zeta": zeta, "--contact-loss": contact_loss or None,
@@ -125,12 +124,13 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
             raise ValueError("--stage cannot be combined with --params (the fit fixes the geometry)")
         if deviations is not None:
             raise ValueError("--deviations cannot be combined with --params (the fit draws its own errors)")
-        if faults:
+        if fault:
             raise ValueError("--fault cannot be combined with --params")
         if ecc is not None or pitch is not None or chain is not None:
             raise ValueError("--eccentricity-*, --pitch-* and the chain options cannot be combined with --params")
         varying = {"--speed-profile": speed_profile, "--speed-fluct-pct": speed_fluct_pct,
-                   "--load-fluct-pct": load_fluct_pct, "--channels": channels}
+                   "--speed-fluct-bw-hz": speed_fluct_bw_hz, "--load-fluct-pct": load_fluct_pct,
+                   "--load-fluct-bw-hz": load_fluct_bw_hz, "--channels": channels, "--tach-ppr": tach_ppr}
         given = [k for k, v in varying.items() if v is not None]
         if given:
             raise ValueError(f"{given[0]} cannot be combined with --params")
@@ -157,7 +157,12 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     base = get_train(preset, stage=stage, **geometry.fields())
     names = default_channels(base) if channels is None else tuple(c.strip() for c in channels.split(","))
     check_request_memory(base.n_dof, int(round(dur * fs_)), len(names), draws)
-    _checks.integer("--tach-ppr", tach_ppr, 1, 10_000)
+    if tach_ppr is not None and not set(names) & {"tach", "tach_out"}:
+        raise ValueError(f"--tach-ppr needs a tach channel: add tach or tach_out to --channels "
+                         f"(the channels are {','.join(names)})")
+    tach_ppr = 1 if tach_ppr is None else _checks.integer("--tach-ppr", tach_ppr, 1, 10_000)
+    if chain is not None:
+        _check_chain_record(chain, dur, fs_, chain_resonance or [])
     profiles = _ProfileOptions(speed_rps, speed_profile, speed_fluct_pct, speed_fluct_bw_hz, load, load_fluct_pct,
                                load_fluct_order, load_fluct_hz, load_fluct_bw_hz, seed, dur)
     check_operating_point(base, fs_, *profiles.build(0.0))
@@ -166,10 +171,12 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
             pitch.tolerances_um(base.stages[stage].geometry)       # ISO 1328-1 scope, before building
         except ValueError as e:
             raise ValueError(f"--pitch-grade: {e}") from None
-    if faults:
-        from ..mesh.faults import check_faults
+    faults = ()
+    if fault:
+        from .gms import parse_fault_options
 
-        faults = check_faults(base.stages[stage].geometry, faults)
+        faults = parse_fault_options(base.stages[stage].geometry, fault)
+    dev = None if deviations is None else _load_deviations(deviations, base.stages[stage].geometry)
 
     from ..dynamics.simulate import Simulator
     from ..mesh.deviations import ProfileErrorSpec
@@ -180,13 +187,8 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                                                 **geometry.fields())
     excitations = None
     if deviations is not None:
-        from ..mesh.deviations import load_deviations
         from ..mesh.excitation import train_excitations
 
-        try:
-            dev = load_deviations(deviations, geometry=train.stages[stage].geometry)
-        except (ValueError, OSError) as e:
-            raise ValueError(f"--deviations {deviations}: {str(e).splitlines()[0]}") from None
         excitations = train_excitations(train, dev, train.stages[stage].deviations, stage=stage)
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
@@ -214,6 +216,60 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                           **({"pitch": dataclasses.asdict(pitch)} if pitch is not None else {})})
     _report(res, preset, f"deviations {Path(deviations).name}" if deviations else f"grade {grade}", out, plot,
             as_json)
+
+
+def _input_files(params, deviations, speed_profile) -> list:
+    """The (option, path) input files of a simulate call (a CSV deviation file's gear
+    file beside it included)."""
+    files = [("--params", params), ("--deviations", deviations)]
+    if deviations is not None and Path(deviations).name.endswith("_errs_in_um.csv"):
+        p = Path(deviations)
+        files.append(("--deviations (its gear file)", p.with_name(p.name.replace("_errs_in_um.csv",
+                                                                                  "_errs_out_um.csv"))))
+    if speed_profile is not None and speed_profile.startswith("table:"):
+        files.append(("--speed-profile", Path(speed_profile[len("table:"):])))
+    return files
+
+
+def _load_deviations(path, geometry):
+    """The deviations of --deviations, read and checked (one line naming the option for
+    any unreadable file: missing, empty, not a zip, wrong arrays)."""
+    import zipfile
+
+    from ..mesh.deviations import load_deviations
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"--deviations {path}: " + ("not a file" if path.exists() else "file not found"))
+    if path.stat().st_size == 0:
+        raise ValueError(f"--deviations {path}: the file is empty")
+    if path.suffix == ".npz":
+        with open(path, "rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":
+                raise ValueError(f"--deviations {path}: not an .npz file (not a zip archive)")
+    try:
+        return load_deviations(path, geometry=geometry)
+    except zipfile.BadZipFile:
+        raise ValueError(f"--deviations {path}: not an .npz file (not a zip archive)") from None
+    except (ValueError, OSError, EOFError, KeyError, UnicodeDecodeError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ValueError(f"--deviations {path}: {msg}") from None
+
+
+def _check_chain_record(chain, duration_s: float, fs_hz: float, specs) -> None:
+    """The chain against the record it will filter (a resonance's decay time within the
+    record, the decimation), before any simulation; messages name the options."""
+    try:
+        chain.check_signal(max(2, int(round(duration_s * fs_hz))), fs_hz)
+    except ValueError as e:
+        msg = str(e)
+        if msg.startswith("resonances[") and "]." in msg:
+            i = int(msg[len("resonances["):msg.index("]")])
+            spec = specs[i] if i < len(specs) else str(i)
+            msg = f"--chain-resonance {spec}: {msg[msg.index('].') + 2:]}"
+        elif msg.startswith("decimate"):
+            msg = "--decimate" + msg[len("decimate"):]
+        raise ValueError(msg) from None
 
 
 def _modulation_options(ecc_um, ecc_p, ecc_g, phase, pitch_grade, fpt, resonances, snr_db, decimate, float32):
@@ -309,10 +365,18 @@ class _ProfileOptions:
 
         if spec is not None and speed_rps is not None:
             raise ValueError("--speed-rps and --speed-profile are exclusive: give one")
+        if fluct_bw is not None and fluct_pct is None:
+            raise ValueError("--speed-fluct-bw-hz needs --speed-fluct-pct (the fluctuation it is the bandwidth of)")
+        if load_bw is not None and load_pct is None:
+            raise ValueError("--load-fluct-bw-hz needs --load-fluct-pct (the fluctuation it is the bandwidth of)")
+        if load_bw is not None and (load_order is not None or load_hz is not None):
+            raise ValueError("--load-fluct-bw-hz applies to the random load fluctuation only, not to the sine of "
+                             "--load-fluct-order / --load-fluct-hz")
         self.speed = 40.0 if speed_rps is None else speed_rps
-        self.spec, self.fluct, self.fluct_bw, self.seed, self.duration = spec, fluct_pct, fluct_bw, seed, duration_s
+        self.spec, self.fluct, self.seed, self.duration = spec, fluct_pct, seed, duration_s
+        self.fluct_bw = 10.0 if fluct_bw is None else fluct_bw
         self.load, self.load_pct, self.load_order = load, load_pct, load_order
-        self.load_hz, self.load_bw = load_hz, load_bw
+        self.load_hz, self.load_bw = load_hz, 10.0 if load_bw is None else load_bw
         if (load_order is not None or load_hz is not None) and load_pct is None:
             raise ValueError("--load-fluct-order / --load-fluct-hz need --load-fluct-pct")
         if load_order is not None and load_hz is not None:

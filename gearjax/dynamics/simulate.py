@@ -337,7 +337,10 @@ class Simulator(eqx.Module):
         (validated by `simulate`, not here; profile time t = 0 at the start of the
         settling lead; a crowned mesh's loaded GMS is solved at the profile's mean torque);
         excitations: one per stage (a `MeshExcitation` or `PeriodicForce`), or None for
-        ideal gears."""
+        ideal gears. A non-finite speed or load number is refused: a ValueError when it
+        is concrete, `eqx.error_if` when traced (an error, or NaNs under EQX_ON_ERROR=nan)."""
+        speed_rps = _finite("speed_rps", speed_rps, SpeedProfile)
+        load_nm = _finite("load_nm", load_nm, LoadProfile)
         static_load = load_nm.mean_nm if isinstance(load_nm, LoadProfile) else load_nm
         system = self.system.at_load(static_load)
         exc = excitations if excitations is not None else (None,) * len(system.meshes)
@@ -381,7 +384,10 @@ class Simulator(eqx.Module):
         """Jitted `__call__` of one draw: array (n_channels, T). Numbers go in as float64
         arrays: `eqx.filter_jit` holds a Python float static, so each new speed or load
         would compile a program of its own."""
-        return _run_jit(self, _operand(speed_rps, SpeedProfile), _operand(load_nm, LoadProfile), excitations)
+        speed, load = _operand(speed_rps, SpeedProfile), _operand(load_nm, LoadProfile)
+        _finite("speed_rps", speed, SpeedProfile)
+        _finite("load_nm", load, LoadProfile)
+        return _run_jit(self, speed, load, excitations)
 
     def run_batch(self, speed_rps, load_nm, excitations):
         """Jitted vmap of `__call__` over draws: speed/load (B,) numbers, one number or
@@ -391,6 +397,8 @@ class Simulator(eqx.Module):
         load, la = _batch_operand(load_nm, LoadProfile)
         if sa is None and la is None and excitations is None:
             raise ValueError("run_batch needs a batch axis: per-draw speeds, loads or excitations")
+        _finite("speed_rps", speed, SpeedProfile)
+        _finite("load_nm", load, LoadProfile)
         return _run_batch_jit(self, speed, load, excitations, (sa, la))
 
     def simulate(self, speed_rps, load_nm, spec=None, seed: int = 0, draws: int = 1,
@@ -515,6 +523,22 @@ def tach_voltage(rev, rate_rps, pulses_per_rev: int, fs_hz: float):
     rise = jnp.clip(d_rise / w + 0.5, 0.0, 1.0)
     fall = jnp.clip(0.5 - (u - 0.5) / w, 0.0, 1.0)
     return TACH_VOLTS * jnp.where(jnp.abs(d_rise) <= 0.25, rise, fall)
+
+
+def _finite(name: str, v, cls):
+    """v (a number or array of them; a profile passes) refused when not finite: on the host
+    (ValueError) when concrete, by `eqx.error_if` inside a traced program."""
+    if isinstance(v, cls):
+        return v
+    if isinstance(v, jax.core.Tracer):
+        a = jnp.asarray(v, jnp.float64)
+        return eqx.error_if(a, ~jnp.all(jnp.isfinite(a)), f"{name} is not finite (NaN or inf)")
+    a = np.asarray(v, np.float64)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(f"{name} = {_checks.fmt(float(a[bad].flat[0]))} is not finite: a speed or load must be "
+                         f"a finite number")
+    return v
 
 
 def _operand(v, cls):

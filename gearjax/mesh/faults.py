@@ -67,6 +67,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import types
 from typing import Optional, Sequence
 
 import equinox as eqx
@@ -351,12 +352,14 @@ def fault_label(f) -> dict:
     return {"type": kind, "wheel": f.wheel, "tooth": f.tooth, **f.severity()}
 
 
-def parse_fault(spec: str):
+def parse_fault(spec: str, geometry: Optional[GearPairConfig] = None):
     """One fault from a compact spec `TYPE:key=value,...`, e.g.
     `spall:wheel=gear,tooth=0,start=0.2,end=0.8,depth_um=50,band_mm=0:2`,
     `missing:tooth=3`, `breakage:height_mm=5,extent_mm=12,tip_loss_mm=3`,
     `through:start=0.2,end=0.8,depth_coef=0.5`, `destruction:start=0.214,end=0.929`,
-    `crack:depth_mm=1.5,angle_deg=45[,depth_end_mm=0.5]`. ValueError (one line) otherwise."""
+    `crack:depth_mm=1.5,angle_deg=45[,depth_end_mm=0.5]`. ValueError (one line) otherwise,
+    also for a key given twice. With `geometry`, the tooth is checked against its wheel's
+    teeth first (the message quotes that wheel's range)."""
     if not isinstance(spec, str) or not spec.strip():
         raise ValueError(f"fault spec {spec!r} is empty; expected TYPE:key=value,... with TYPE one of: "
                          f"{', '.join(sorted(FAULT_TYPES))}")
@@ -375,6 +378,8 @@ def parse_fault(spec: str):
         if key not in fields:
             raise ValueError(f"fault spec {spec!r}: unknown key {key!r} for {kind}; valid: "
                              f"{', '.join(sorted(fields))}")
+        if key in kw:
+            raise ValueError(f"fault spec {spec!r}: key {key!r} is given twice; give each key once")
         val = val.strip()
         if key in ("wheel", "contact", "model"):
             kw[key] = val
@@ -394,6 +399,10 @@ def parse_fault(spec: str):
         raise ValueError(f"fault spec {spec!r}: a spall needs band_mm=z0:z1 [mm] (or use through)")
     if cls is FaceFault and "depth_coef" not in kw and "depth_um" not in kw:
         raise ValueError(f"fault spec {spec!r}: give depth_coef (0, 1] or depth_um [um]")
+    if geometry is not None and "tooth" in kw:
+        wheel = kw.get("wheel", next(f.default for f in dataclasses.fields(cls) if f.name == "wheel"))
+        if wheel in WHEELS:
+            _check_tooth_against(types.SimpleNamespace(wheel=wheel, tooth=kw["tooth"]), geometry)
     return cls(**kw)
 
 
@@ -428,7 +437,7 @@ def check_faults(cfg: GearPairConfig, faults) -> tuple:
     out = []
     for f in faults:
         if isinstance(f, str):
-            f = parse_fault(f)
+            f = parse_fault(f, cfg)
         if not isinstance(f, tuple(set(FAULT_TYPES.values()))):
             raise ValueError(f"faults: {f!r} is not a fault config (MissingTooth, ToothBreakage, FaceFault, "
                              f"ToothDestruction, RootCrack) nor a spec string")
