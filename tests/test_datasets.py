@@ -19,27 +19,10 @@ import pytest
 import gearjax.datasets as D
 from gearjax.cli.app import main
 from gearjax.datasets import store as S
+from tiny_spec import CHUNK, TINY
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = ROOT / "scripts" / "specs" / "small.toml"
-
-# A short version of the small spec (same grid shape, 0.05 s signals) for the heavy tests.
-TINY = """
-presets = ["bgu_spur_17_38"]
-speeds_rps = [10.0, 15.0]
-loads_nm = [2.0, 5.0]
-grades = [5, 8]
-draws = 4
-duration_s = 0.05
-settle_s = 0.01
-fs_hz = 16000.0
-channels = ["vertical", "horizontal"]
-seed = 3
-
-[advanced]
-vmap_width = 4
-force_invalid_samples = [5, 20]
-"""
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +41,7 @@ def spec_path(work):
 def ref(work, spec_path):
     """The reference store (in-process, chunks of 16) and its summary."""
     out = work / "ref.zarr"
-    summary = D.generate(D.load_spec(spec_path), out, chunk_size=16)
+    summary = D.generate(D.load_spec(spec_path), out, chunk_size=CHUNK)
     return out, summary
 
 

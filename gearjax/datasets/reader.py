@@ -1,10 +1,13 @@
 """Reading a dataset store: `open_dataset` (xarray) and `iter_batches` (numpy batches).
 
-Neither hands out a sample whose chunk is missing or torn: `open_dataset` refuses an
-incomplete store and checks every chunk's marker and encoded file sizes
+Neither hands out a sample whose chunk is missing or torn, nor a label or coordinate
+that differs from what the store completed with: `open_dataset` refuses an incomplete
+store, compares every metadata, label and coordinate file and the store's records with
+the manifest (SHA-256), and checks every chunk's marker and encoded file sizes
 (`gearjax.datasets.store`); `iter_batches` also compares each chunk's decoded data
 with its SHA-256 checksums the first time it reads it. Both raise ValueError naming the
-chunk; `gearjax dataset --verify STORE --repair` recomputes it. xarray's zarr reader:
+array and chunk (never a codec's error); `gearjax dataset --verify STORE --repair`
+recomputes it. xarray's zarr reader:
 https://docs.xarray.dev/en/stable/generated/xarray.open_zarr.html.
 """
 from __future__ import annotations
@@ -28,22 +31,41 @@ def _refuse(path: Path, what: str):
     return ValueError(f"{path}: {what}; run `gearjax dataset --verify {path} --repair`")
 
 
+def _unreadable(path: Path, e: Exception) -> ValueError:
+    """A zarr / codec error in words: the array and chunk that fail (`store.unreadable_array`)."""
+    where = S.unreadable_array(path) or f"unreadable ({type(e).__name__}: {e})"
+    return _refuse(path, where)
+
+
 def open_dataset(path, allow_incomplete: bool = False):
     """The store as a lazy (dask-backed) xarray.Dataset. Raises ValueError if `path` is
-    not a gearjax store, is incomplete, or has a chunk whose marker is missing or whose
-    files differ from it. allow_incomplete: skip these checks (for inspecting a store
-    being written: unfinished chunks read as NaN with valid False)."""
+    not a gearjax store, is incomplete, has a metadata, label or coordinate file that
+    differs from its manifest, or a chunk whose marker is missing or whose files differ
+    from it (naming the array and chunk). allow_incomplete: skip these checks (for
+    inspecting a store being written: unfinished chunks read as NaN with valid False;
+    an undecodable index coordinate still raises ValueError naming it)."""
     import xarray as xr
 
     path = Path(path)
     if S.store_info(path) is None:
         raise ValueError(f"{path}: not a gearjax dataset store")
-    with S.quiet():
-        ds = xr.open_zarr(path)
+    incomplete = ValueError(f"{path}: store is incomplete (interrupted?); finish it with `gearjax dataset --resume`")
+    if not allow_incomplete:
+        if not S.is_complete(path):
+            raise incomplete
+        problems = S.manifest_problems(path, reading=True)
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise _refuse(path, problems[0] + more)
+    try:
+        with S.quiet():
+            ds = xr.open_zarr(path)
+    except Exception as e:                  # noqa: BLE001 (a codec's or zarr's error on an index coordinate)
+        raise _unreadable(path, e) from None
     if allow_incomplete:
         return ds
-    if ds.attrs.get(S.STATUS_ATTR) != "complete" or not S.is_complete(path):
-        raise ValueError(f"{path}: store is incomplete (interrupted?); finish it with `gearjax dataset --resume`")
+    if ds.attrs.get(S.STATUS_ATTR) != "complete":
+        raise incomplete
     view, recs = S.StoreView(path), S.markers(path)
     for k in range(len(view.bounds)):
         problem = view.check(k, recs.get(k), deep=False)
@@ -106,7 +128,10 @@ def iter_batches(path, batch_size: int, shuffle: bool = False, seed: int = 0, in
     path = Path(path)
     ds = open_dataset(path)
     extra = [k for k, c in ds.coords.items() if c.dims == ("sample",) and k not in _LABELS]
-    lab = {k: np.asarray(ds[k].values) for k in _LABELS + tuple(extra)}
+    try:
+        lab = {k: np.asarray(ds[k].values) for k in _LABELS + tuple(extra)}
+    except Exception as e:                  # noqa: BLE001 (changed since open_dataset checked it)
+        raise _unreadable(path, e) from None
     for k in ("preset", "fault_type", "fault_wheel"):
         if k in lab:
             lab[k] = np.asarray([str(x) for x in lab[k]])
