@@ -61,6 +61,7 @@ def _read(store):
     out = {f"coord {k}": np.asarray(v.values) for k, v in ds.coords.items()}
     out["attrs"] = dict(ds.attrs)
     out["shape"] = ds["signals"].shape
+    out["ds signals"], out["ds valid"] = ds["signals"].values, ds["valid"].values
     for b in D.iter_batches(store, 32, include_invalid=True):
         out.update({f"batch {k}": v for k, v in b.items()})
     return out
@@ -151,6 +152,22 @@ def test_flipped_byte_in_label_or_coordinate_chunk(store, pristine, truth, capsy
     _readers_refuse(store, what)
     _one_line_exit2(capsys, ["analyze", str(store)], what)
     _repaired(capsys, store, pristine, truth, [rel])
+
+
+def test_flipped_byte_in_signals_chunk(store, capsys):
+    """open_dataset's lazy signals are checked chunk by chunk when computed: the damaged
+    chunk raises ValueError naming it (never a codec error), the others read; analyze too."""
+    p = store / "signals" / "c" / "1" / "0" / "0"
+    b = bytearray(p.read_bytes())
+    b[len(b) // 2] ^= 0x5A
+    p.write_bytes(bytes(b))
+    ds = D.open_dataset(store)                      # sizes agree: opening is cheap
+    assert np.isfinite(ds.isel(sample=3)["signals"].values).all()
+    with pytest.raises(ValueError, match=r"chunk 1 \(samples 16-31\): checksum mismatch"):
+        ds.isel(sample=20)["signals"].values
+    _one_line_exit2(capsys, ["analyze", str(store), "--sample", "17"], "chunk 1 (samples 16-31)")
+    rc, rep = _verify(capsys, store)
+    assert rc == 1 and rep["failed"] == [1] and any("signals/c/1/0/0" in x for x in rep["problems"])
 
 
 def test_deleted_marker_on_finished_store(store, pristine, truth, capsys):

@@ -71,7 +71,35 @@ def open_dataset(path, allow_incomplete: bool = False):
         problem = view.check(k, recs.get(k), deep=False)
         if problem:
             raise _refuse(path, f"{view.describe(k)}: {problem}")
-    return ds
+    return _checked_arrays(ds, path, view, recs)
+
+
+def _checked_block(path: str, k: int, rec: dict, flags: bool) -> np.ndarray:
+    """Chunk k's decoded signals (or flags) compared with its marker's checksums."""
+    view = S.StoreView(path)
+    try:
+        if flags:
+            return view.read_valid_checked(k, rec)
+        return view.read_checked(k, rec)[0]
+    except ValueError as e:
+        raise _refuse(Path(path), str(e)) from None
+
+
+def _checked_arrays(ds, path: Path, view: "S.StoreView", recs: dict):
+    """`signals` and `valid` as dask arrays of one task per chunk that decodes it and
+    compares it with its marker's checksums when it is computed (ValueError naming the
+    chunk; a codec's error never reaches the user)."""
+    import dask
+    import dask.array as da
+
+    def blocks(name, flags):
+        var = ds[name]
+        parts = [da.from_delayed(dask.delayed(_checked_block, pure=True)(str(path), k, recs[k], flags),
+                                 shape=(b - a,) + var.shape[1:], dtype=var.dtype)
+                 for k, (a, b) in enumerate(view.bounds)]
+        return var.copy(data=da.concatenate(parts, axis=0))
+
+    return ds.assign(signals=blocks("signals", False), valid=blocks("valid", True))
 
 
 class _Chunks:

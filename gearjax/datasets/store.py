@@ -400,6 +400,18 @@ class StoreView:
         except Exception as e:                      # codec errors of a torn chunk file
             raise ValueError(f"{self.describe(k)}: unreadable ({type(e).__name__}: {e})") from None
 
+    def read_valid_checked(self, k: int, rec: dict) -> np.ndarray:
+        """Chunk k's flags, decoded and compared with the marker (ValueError naming the chunk)."""
+        a, b = self.bounds[k]
+        try:
+            with quiet():
+                v = np.asarray(self.valid[a:b])
+        except Exception as e:                      # noqa: BLE001 (codec errors of a torn chunk file)
+            raise ValueError(f"{self.describe(k)}: valid flags unreadable ({type(e).__name__}: {e})") from None
+        if _digest(v) != rec.get("valid_sha256") or [int(a + i) for i in np.flatnonzero(~v)] != rec.get("invalid"):
+            raise ValueError(f"{self.describe(k)}: valid flags differ from the marker (checksum mismatch)")
+        return v
+
     def read_checked(self, k: int, rec: dict) -> tuple:
         """`read`, then the data compared with the marker (ValueError naming the chunk)."""
         y, v = self.read(k)
