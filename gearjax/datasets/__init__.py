@@ -47,9 +47,6 @@ def verify(store, repair: bool = False, workers: Optional[int] = None, scheduler
     refusal = _store.repair_refusal(store, pre)
     if refusal:
         raise ValueError(f"--verify {store} --repair: {refusal}")
-    if log:
-        for line in pre["problems"]:
-            log(line)
     with _store.locked(store, "--verify"):
         restored = _store.restore_from_spec(store, pre)
         rep = _runner.verify(store, repair=True, workers=workers, scheduler=scheduler, progress=progress, log=log)

@@ -13,6 +13,7 @@ https://docs.xarray.dev/en/stable/generated/xarray.open_zarr.html.
 from __future__ import annotations
 
 import collections
+import functools
 from pathlib import Path
 from typing import Iterator
 
@@ -74,9 +75,16 @@ def open_dataset(path, allow_incomplete: bool = False):
     return _checked_arrays(ds, path, view, recs)
 
 
+@functools.lru_cache(maxsize=8)
+def _view(path: str, stamp: tuple) -> "S.StoreView":
+    """The StoreView of a store, kept while its root zarr.json is unchanged (stamp)."""
+    return S.StoreView(path)
+
+
 def _checked_block(path: str, k: int, rec: dict, flags: bool) -> np.ndarray:
     """Chunk k's decoded signals (or flags) compared with its marker's checksums."""
-    view = S.StoreView(path)
+    st = (Path(path) / "zarr.json").stat()
+    view = _view(path, (st.st_mtime_ns, st.st_size, st.st_ino))
     try:
         if flags:
             return view.read_valid_checked(k, rec)
