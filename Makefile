@@ -42,9 +42,10 @@ demo: $(STAMP)
 # The suite runs in pytest-xdist worker processes: whole test files per worker (a file's module
 # fixtures are built once), each notebook on its own (tests/conftest.py's groups). Workers: the
 # cores + 1 up to 4 cores (the tests wait on subprocesses and kernels; on 2 cores 3 workers took
-# 18.4 min, 2 took 19.7), else the cores. Each process holds only its own compiled programs and
-# conftest drops them after each module (one process over the whole suite was once seen to
-# segfault inside XLA's compiler after 22 min). PYTEST_WORKERS=0 runs it in this process.
+# 18.4 min, 2 took 19.7), else the cores. Each process keeps the programs it compiled for the
+# modules it runs next (no jax.clear_caches: 3.7-5.6 GB per worker at its peak; one process over
+# the whole suite was once seen to segfault inside XLA's compiler after 22 min).
+# PYTEST_WORKERS=0 runs it in this process.
 PYTEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); echo $$(( n < 4 ? n + 1 : n )))
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadgroup -m "not end_to_end" --durations=25

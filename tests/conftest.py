@@ -17,9 +17,17 @@ from pathlib import Path
 # level 0 (--xla_backend_optimization_level=0, which JAX_DISABLE_MOST_OPTIMIZATIONS sets)
 # compiled 1.5x cheaper still but gave a reverse-mode gradient 11.6 % off (test_faults'
 # extent_mm severity: AD -8.207 against FD -9.284, the default's AD -9.2836).
+# LLVM at optimisation level 1 with its expensive passes off: -12 % of the CPU of test_faults'
+# severity gradients + test_stiffness' convergence (paired runs: 123 -> 108.5 CPU-s; level 1
+# alone -8 %, the passes alone -2 %), every gradient of those still AD = FD at its bound; the
+# full suite's AD = FD checks are the check that these flags compile the same arithmetic.
+# The HLO passes, not LLVM, are most of what is left (the modal solver's reverse-mode program:
+# 73 of 119 s in HLO passes, 90 s even at level 0); disabling the while-loop passes gained
+# nothing more in paired runs (-11 % with them off, as these flags alone).
 # GEARJAX_TEST_XLA_FAST=0 keeps XLA's defaults (as the wheel check, scripts/check_wheel.sh,
 # and every user run do); a flag already in XLA_FLAGS wins.
-_FAST_XLA = ("--xla_cpu_use_fusion_emitters=false",)
+_FAST_XLA = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=1",
+             "--xla_llvm_disable_expensive_passes=true")
 if os.environ.get("GEARJAX_TEST_XLA_FAST", "1") != "0":
     _have = os.environ.get("XLA_FLAGS", "")
     os.environ["XLA_FLAGS"] = " ".join([_have] + [f for f in _FAST_XLA if f.split("=")[0] not in _have]).strip()
