@@ -96,7 +96,7 @@ def _repaired(capsys, store, pristine, truth, restored):
     (the markers' times and pids of recomputed chunks aside), and a second --verify is clean."""
     rc, rep = _verify(capsys, store, "--repair", "--quiet")
     assert rc == 0 and rep["complete"] and rep["remaining"] == [], rep
-    assert set(restored) <= set(rep["files_restored"]), rep["files_restored"]
+    assert set(rep["files_restored"]) == set(restored), rep["files_restored"]
     got, want = _files(store), _files(pristine)
     assert got.keys() == want.keys()
     differ = [k for k in want if got[k] != want[k]]
@@ -178,7 +178,7 @@ def test_deleted_marker_on_finished_store(store, pristine, truth, capsys):
     assert rc == 1 and not rep["complete"] and rep["missing"] == [1] and rep["ok"] == 1
     assert "marker of chunk 1 (.gearjax/done/000001.json): missing" in rep["problems"]
     _readers_refuse(store, "chunk 1 (samples 16-31): not recorded (no marker)")
-    rep = _repaired(capsys, store, pristine, truth, [])
+    rep = _repaired(capsys, store, pristine, truth, [".gearjax/done/000001.json"])
     assert rep["repaired"] == [1]
 
 
@@ -224,6 +224,8 @@ def test_repair_refuses_what_it_cannot_recompute(store, capsys):
     assert rc == 1 and any(x.startswith("store identity and spec (.gearjax/store.json)") for x in rep["problems"])
     _one_line_exit2(capsys, ["dataset", "--verify", str(store), "--repair", "--quiet"],
                     ".gearjax/store.json", "cannot be recomputed")
+    with pytest.raises(ValueError, match=r"store\.json\): content differs .* it cannot be repaired: rebuild"):
+        D.open_dataset(store)
     assert _files(store) == before
 
 

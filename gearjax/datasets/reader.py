@@ -57,6 +57,8 @@ def open_dataset(path, allow_incomplete: bool = False):
         problems = S.manifest_problems(path, reading=True)
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            if problems[0].startswith("store identity"):        # the one thing --repair cannot recompute
+                raise ValueError(f"{path}: {problems[0]}{more}; it cannot be repaired: rebuild the store")
             raise _refuse(path, problems[0] + more)
     try:
         with S.quiet():

@@ -812,6 +812,8 @@ def restore_from_spec(store, report: dict) -> list:
     n_chunks = len(chunk_bounds(spec.n_samples, int(info["chunk_size"])))
     mark_incomplete(store)
     done, skeleton = _sync_from_spec(store, spec, int(info["chunk_size"]), info.get("gearjax_version"))
+    if "zarr.json" not in report["damaged_files"]:
+        done = [r for r in done if r != "zarr.json"]      # only its status, set to incomplete
     for rel in report["damaged_files"]:
         parts, p = rel.split("/"), store / rel
         k = None
