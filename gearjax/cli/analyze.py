@@ -127,6 +127,8 @@ def analyze(file: Path = typer.Argument(..., help="PHM09 run (.zip/.txt), simula
         out = reader()
     except ValueError as e:
         msg = str(e)
+        if msg.startswith(f"{file}: "):                 # the store's own messages name it already
+            msg = msg[len(f"{file}: "):]
         raise ValueError(msg if msg.startswith(("--", "FILE")) else f"FILE {file}: {msg}") from None
     if as_json:
         echo_json(out)

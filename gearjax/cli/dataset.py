@@ -5,8 +5,9 @@
     gearjax dataset --verify STORE.zarr [--repair [--workers N | --scheduler ADDR]] [--quiet] [--json]
 
 `--resume` checks every recorded chunk first and recomputes those that fail; `--verify`
-only reports (exit status 1 if a chunk failed or is missing), `--verify --repair`
-recomputes them with the store's own spec. See docs/datasets.md.
+only reports (every file against the store's manifest, every chunk; exit status 1 naming
+what is wrong), `--verify --repair` rewrites the metadata, labels and coordinates and
+recomputes the chunks with the store's own spec. See docs/datasets.md.
 """
 from __future__ import annotations
 
@@ -98,8 +99,9 @@ def dataset(spec: Optional[Path] = typer.Option(None, "--spec", help="Dataset sp
                                         help="Finish a store of the same spec; recorded chunks are checked "
                                              "and those that fail are recomputed."),
             verify: Optional[Path] = typer.Option(None, "--verify",
-                                                  help="Check every chunk of STORE (readable, checksum, shape, "
-                                                       "finite where valid); exit 1 if one fails or is missing."),
+                                                  help="Check every file of STORE against its manifest and every "
+                                                       "chunk (readable, checksum, shape, finite where valid); "
+                                                       "exit 1 naming what is wrong."),
             repair: bool = typer.Option(False, "--repair", help="With --verify: recompute what fails."),
             workers: Optional[int] = typer.Option(None, "--workers", help="Local dask worker processes."),
             scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (tcp://...)."),
@@ -141,6 +143,10 @@ def _print_verify(report: dict, as_json: bool) -> None:
         if row["status"] != "ok":
             typer.echo(f"chunk {row['chunk']} (samples {row['start']}-{row['stop'] - 1}): {row['status']}: "
                        f"{row['problem']}" + (" [recomputed]" if row["repaired"] else ""))
+    for line in report.get("problems", []):
+        typer.echo(line)
+    for line in report.get("remaining", []):
+        typer.echo(f"still wrong after the repair: {line}")
     typer.echo(f"{report['store']}: {report['chunks']} chunks, {report['ok']} ok, {len(report['failed'])} failed, "
                f"{len(report['missing'])} missing" +
                (f", {len(report['repaired'])} recomputed" if report["repaired"] else "") +
