@@ -55,7 +55,7 @@ import numpy as np  # noqa: E402
 
 import gearjax  # noqa: E402,F401
 from _bench import block, machine  # noqa: E402
-from gearjax.dynamics.modal import ModalSolver, _excitation_has_jumps as _has_jumps  # noqa: E402
+from gearjax.dynamics.modal import ModalSolver, excitation_has_jumps as _has_jumps  # noqa: E402
 from gearjax.dynamics.ode import PeriodicForce  # noqa: E402
 from gearjax.dynamics.simulate import Simulator  # noqa: E402
 from gearjax.mesh.deviations import ProfileErrorSpec  # noqa: E402

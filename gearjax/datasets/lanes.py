@@ -132,7 +132,7 @@ def _fault_gms(spec, sim, entry, L):
 
 def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarray:
     """Signals (W, channels, T) float64 of one block of lanes (labels L, draw keys)."""
-    from ..mesh.modulation import _stage_lookup
+    from ..mesh.modulation import stage_lookup
     from ..dynamics.ode import PeriodicForce
 
     train = sim.train
@@ -146,7 +146,7 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
         solver = eqx.tree_at(lambda s: s.fault_forces, solver, (None,) * len(train.stages),
                              is_leaf=lambda x: x is None)
     base = exc[0] if exc is not None else None
-    lookup = getattr(base, "lookup", None) or _stage_lookup(train.stages[0])
+    lookup = getattr(base, "lookup", None) or stage_lookup(train.stages[0])
     parts = _modulation(spec, sim, L, keys, lookup) + ([fforce] if fforce is not None else [])
     if parts:
         H = math.lcm(train.stages[0].geometry.teeth_pinion, train.stages[0].geometry.teeth_gear)
@@ -190,7 +190,7 @@ def _run_lanes(spec, sim, solver, per_lane, sp, ld, exc, gms):
     the solver rebuilt per lane with `with_damping`) or assembled systems (a stacked
     `System`, `_lane_systems`: `with_system` per lane)."""
     from ..dynamics.assembly import System
-    from ..dynamics.modal import _excitation_has_jumps, _resolve_jit
+    from ..dynamics.modal import excitation_has_jumps
     from ..dynamics.speed import stack_profiles
 
     systems = isinstance(per_lane, System)
@@ -199,9 +199,9 @@ def _run_lanes(spec, sim, solver, per_lane, sp, ld, exc, gms):
         return (_sim_systems if systems else _sim_damped)(sim, per_lane, sp, ld, exc)
     solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
     excs = tuple(exc) if exc is not None else None
-    ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
+    ev = tuple(excitation_has_jumps(e) for e in excs) if excs is not None else None
     if excs is not None:
-        excs = _resolve_jit(solver, excs, solver.table_points(excs))
+        excs = solver.resolve_tables(excs)
     if systems:
         return _modal_systems(solver, per_lane, sp, ld, excs, gms, ev)
     return _modal_damped(solver, sim.train.rig, per_lane, sp, ld, excs, gms, ev)
@@ -220,7 +220,7 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
     grade, the lane's key; `_lane_forces`)."""
     import dataclasses
 
-    from ..dynamics.assembly import _stage_faults, assemble, with_damping
+    from ..dynamics.assembly import assemble, stage_faults, with_damping
     from ..dynamics.modal import BatchedGMS
     from ..dynamics.simulate import train_excitations
     from ..mesh.deviations import ProfileErrorSpec
@@ -236,7 +236,7 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
             train = _train(L["preset"][i], dict(group, **{k: float(L[k][i]) for k in geo_keys}))
         rig = sim.train.rig.replace(**{k: float(L[k][i]) for k in RIG_KEYS if k in L})
         train = dataclasses.replace(train, rig=rig)
-        system = assemble(train, faults=_stage_faults(train, None if fault is None else [fault]))  # as Simulator
+        system = assemble(train, faults=stage_faults(train, None if fault is None else [fault]))  # as Simulator
         if "zeta" in L:
             system = with_damping(system, rig, float(L["zeta"][i]))
         if spec.solver == "modal":
@@ -264,7 +264,7 @@ def _lane_forces(spec, solver, forces, stage):
     tabulated over the hunting period at GEOMETRY_TABLE points per mesh (`ModalSolver`'s
     "auto" table: the same values it would use)."""
     from ..dynamics.ode import PeriodicForce
-    from ..mesh.modulation import _stage_lookup
+    from ..mesh.modulation import stage_lookup
 
     drawn = [f for f in forces if f is not None]
     if not drawn:
@@ -279,7 +279,7 @@ def _lane_forces(spec, solver, forces, stage):
     tau = jnp.arange(H * GEOMETRY_TABLE, dtype=jnp.float64) / GEOMETRY_TABLE
     vals = [np.zeros((1, tau.size)) if f is None else np.asarray(_table((f,), tau)) for f in forces]
     return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=GEOMETRY_TABLE,
-                         lookup=_stage_lookup(stage))
+                         lookup=stage_lookup(stage))
 
 
 @eqx.filter_jit

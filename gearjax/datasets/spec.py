@@ -529,7 +529,7 @@ def _grades(grades, source):
 def _check_physics(s: DatasetSpec) -> None:
     """Channels of every preset's train, and fs >= 6 x the mesh frequency at every speed
     (`dynamics.simulate.check_operating_point`: twice the third mesh harmonic)."""
-    from ..dynamics.simulate import _channel_rows, check_operating_point
+    from ..dynamics.simulate import channel_rows, check_operating_point
     from ..mesh.modulation import PitchErrorSpec
 
     peak = check_profiles(s)        # (largest speed, torque) of the speed and load axes and profiles
@@ -537,7 +537,7 @@ def _check_physics(s: DatasetSpec) -> None:
         train = _train(p, geometry)
         p = _where(p, geometry)[len("preset "):]
         try:
-            _channel_rows(train, s.channels)
+            channel_rows(train, s.channels)
         except ValueError as e:
             raise ValueError(f"{str(e).split(';')[0]} (preset {p})") from None
         try:

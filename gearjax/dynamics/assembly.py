@@ -229,7 +229,7 @@ def assemble(train: TrainConfig, n_phase: int = 512, zeta=None, faults=None, loa
     moment follows the contact lines across the face; helical pairs; not with crowning).
     """
     _checks.choice("load_centre", load_centre, ("fixed", "moving"))
-    faults = _stage_faults(train, faults)
+    faults = stage_faults(train, faults)
     if load_centre == "moving":
         for st in train.stages:
             if st.geometry.crowning_um > 0:
@@ -414,7 +414,7 @@ def with_rig_stiffness(system: System, train: TrainConfig, zeta=None, **stiffnes
     return with_damping(system, train.rig, zeta)
 
 
-def _stage_faults(train: TrainConfig, faults) -> tuple:
+def stage_faults(train: TrainConfig, faults) -> tuple:
     """One validated tuple of faults per stage (a flat sequence: the first stage's)."""
     n = len(train.stages)
     if faults is None:

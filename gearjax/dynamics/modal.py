@@ -942,7 +942,7 @@ def _is_concrete(x) -> bool:
     return not isinstance(x, jax.core.Tracer)
 
 
-def _excitation_has_jumps(exc) -> bool:
+def excitation_has_jumps(exc) -> bool:
     """Whether a batched MeshExcitation's pair curves start or end at a nonzero force
     (spur pairs: yes; helical smooth-mode pairs grow from zero). Traced: assume yes."""
     if exc is None or not hasattr(exc, "P"):
@@ -1153,7 +1153,7 @@ class ModalSolver(eqx.Module):
             if e is None or not hasattr(e, "P"):
                 n = None
             elif n == "auto":
-                n = 2048 if (not _excitation_has_jumps(e) and e.hunting_period <= 128) else None
+                n = 2048 if (not excitation_has_jumps(e) and e.hunting_period <= 128) else None
             out.append(n)
         return tuple(out)
 
@@ -1195,7 +1195,7 @@ class ModalSolver(eqx.Module):
                 if not isinstance(gms[j], BatchedGMS):
                     raise ValueError(f"gms[{j}] must be a BatchedGMS (BatchedGMS.from_tables(tables))")
                 table = gms[j]
-            ev = exc_events[j] if exc_events is not None else _excitation_has_jumps(e)
+            ev = exc_events[j] if exc_events is not None else excitation_has_jumps(e)
             meshes.append(_MeshDraw(nu=speeds * float(m.speed_ratio) * float(m.teeth_driver),
                                     u_s0=us[:, m.phase_dof], gms=table, k_mean=k_mean, offset=offset, exc=e,
                                     exc_events=bool(ev) and hasattr(e, "P"),
@@ -1258,7 +1258,7 @@ class ModalSolver(eqx.Module):
         B = speeds.shape[0]
         if any(f is not None for f in self.fault_forces):
             if exc_events is None:
-                exc_events = tuple(_excitation_has_jumps(e) for e in excs)
+                exc_events = tuple(excitation_has_jumps(e) for e in excs)
             exc_events = tuple(bool(ev) and f is None for ev, f in zip(exc_events, self.fault_forces))
             excs = tuple(e if f is None else _with_fault_force(e, f, B) for e, f in zip(excs, self.fault_forces))
         draws, Y0 = self._draws(system, speeds, loads, excs, gms, exc_events)
@@ -1303,13 +1303,19 @@ class ModalSolver(eqx.Module):
                         raise ValueError(f"excitations[{j}] has {lead} draws, speed_rps has {speeds.size}")
         return speeds, np.array(loads)
 
+    def resolve_tables(self, excitations) -> tuple:
+        """The batched excitations with the tables this solver looks them up in: which
+        tables is decided on the host (`table_points`), their values built in a jitted
+        call of their own."""
+        return _resolve_jit(self, tuple(excitations), self.table_points(excitations))
+
     def run_batch(self, speed_rps, load_nm, excitations=None, gms=None):
         """Validated (host side) and jitted `__call__`: (B, n_channels, n_out) array."""
         speeds, loads = self.check_inputs(speed_rps, load_nm, excitations)
         excs = tuple(excitations) if excitations is not None else None
-        ev = tuple(_excitation_has_jumps(e) for e in excs) if excs is not None else None
-        if excs is not None:             # tables decided on the host, built in a call of their own
-            excs = _resolve_jit(self, excs, self.table_points(excs))
+        ev = tuple(excitation_has_jumps(e) for e in excs) if excs is not None else None
+        if excs is not None:
+            excs = self.resolve_tables(excs)
         return _modal_jit(self, jnp.asarray(speeds), jnp.asarray(loads), excs, gms, ev)
 
 

@@ -89,7 +89,7 @@ class SimResult:
         write_npz(path, t=self.t, meta=json.dumps(meta, default=float), **self.channels)
 
 
-def _channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple]:
+def channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple]:
     """Rows (n,) mapping accelerations to each linear channel, and the special channels."""
     dn = train.dof_names
     n = len(dn)
@@ -215,15 +215,15 @@ class Simulator(eqx.Module):
         steps = max(1, int(math.ceil(1e6 / (step_us * fs * q) - 1e-9)))     # per fine-grid sample
         _check_grid(0, n_out, steps, fs, q)
         names = tuple(channels) if channels is not None else default_channels(train)
-        rows, _ = _channel_rows(train, names)
+        rows, _ = channel_rows(train, names)
         if settle is not None:
             n_lead = int(math.ceil(settle * fs - 1e-9))
             check_oversample(q, fs, n_lead)
             _check_grid(n_lead, n_out, steps, fs, q)
-        from .assembly import _stage_faults
+        from .assembly import stage_faults
 
-        stage_faults = _stage_faults(train, faults)
-        system = assemble(train, n_phase=n_phase, zeta=zeta, faults=stage_faults, load_centre=load_centre)
+        per_stage = stage_faults(train, faults)
+        system = assemble(train, n_phase=n_phase, zeta=zeta, faults=per_stage, load_centre=load_centre)
         if settle is None:
             freqs, _ = natural_frequencies(system.mass, system.K_mean())
             zmin = max(float(np.min(np.atleast_1d(train.rig.zeta if zeta is None else zeta))), 1e-3)
@@ -247,7 +247,7 @@ class Simulator(eqx.Module):
         self.channel_names = names
         self.linear_channels = lin
         self.n_per_mesh = excitation_table
-        self.fault_forces = tuple(_fault_force(st, fs, n_phase) for st, fs in zip(train.stages, stage_faults))
+        self.fault_forces = tuple(_fault_force(st, fs, n_phase) for st, fs in zip(train.stages, per_stage))
         self.tach_pulses_per_rev = ppr
         self.oversample = q
         self.n_lead_fine, self.n_out_fine = fine_grid(n_lead, n_out, q)
@@ -485,9 +485,9 @@ def _fault_force(stage, faults, n_phase: int):
     if not faults:
         return None
     from ..mesh.faults import fault_force, faulty_gms
-    from ..mesh.modulation import _stage_lookup
+    from ..mesh.modulation import stage_lookup
 
-    return fault_force(faulty_gms(stage.geometry, faults, stage.gms, n_phase), lookup=_stage_lookup(stage))
+    return fault_force(faulty_gms(stage.geometry, faults, stage.gms, n_phase), lookup=stage_lookup(stage))
 
 
 def _check_grid(n_lead: int, n_out: int, steps: int, fs: float, q: int = 1) -> None:

@@ -145,7 +145,9 @@ def _stage_of(train, stage: int):
     return train.stages[stage]
 
 
-def _stage_lookup(st) -> str:
+def stage_lookup(st) -> str:
+    """The phase a stage's profile excitation is looked up by: its deviation conventions'
+    `excitation_phase` ("mesh", the default, or "nominal")."""
     conv = getattr(st, "deviations", None)
     return getattr(conv, "excitation_phase", "mesh") if conv is not None else "mesh"
 
@@ -165,7 +167,7 @@ def eccentricity_excitation(train, eccentricity: Eccentricity, stage: int = 0, *
         raise ValueError(f"eccentricity must be an Eccentricity, got {type(eccentricity).__name__}")
     st = _stage_of(train, stage)
     _checks.integer("n_phase", n_phase, 16, 1_000_000)
-    lookup = _stage_lookup(st) if lookup is None else _checks.choice("lookup", lookup, ("mesh", "nominal"))
+    lookup = stage_lookup(st) if lookup is None else _checks.choice("lookup", lookup, ("mesh", "nominal"))
     p, g = train.mesh_wheels()[stage]
     sense = 1.0 if stage == 0 else -1.0          # the driver's sense of rotation (assembly.assemble)
     h0, _ = mesh_vectors(train.dof_names, p, g, st.geometry.to_runtime(), sense)
