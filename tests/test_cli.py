@@ -13,10 +13,10 @@ import pytest
 from gearjax.cli.app import main
 from gearjax.dynamics.assembly import assemble, natural_frequencies
 from gearjax.dynamics.simulate import Simulator
-from gearjax.mesh.deviations import ProfileErrorSpec, deviation_conventions_for, draw_profile_errors
+from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors
 from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation
 from gearjax.mesh.stiffness import gms_cycle
-from gearjax.presets import get_preset, get_train, gms_options_for, preset_names
+from gearjax.presets import deviation_conventions_for, get_preset, get_train, gms_options_for, preset_names
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 RUN = SHARED / "data" / "phm09-helical1" / "helical 1_30hz_High_1.zip"
@@ -209,30 +209,80 @@ def test_simulate_out_plot_then_analyze(tmp_path, capsys):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]     # no temporaries left
 
 
-def test_demo_fast(tmp_path, capsys):
+def test_demo_fast(tmp_path, capsys, monkeypatch):
+    import gearjax.cli.demo as demo_mod
+    from gearjax import diagnostics as D
+    from gearjax.mesh.faults import parse_fault
+    from gearjax.plots.diagnostics import FAULT_COLOR
+    from gearjax.plots.signals import MESH_COLOR
+
+    figs = {}
+    save = demo_mod.save_figure
+
+    def keep(fig, path):                        # the demo's Figures, to check their panels
+        figs[Path(path).name] = fig
+        return save(fig, path)
+
+    monkeypatch.setattr(demo_mod, "save_figure", keep)
     assert main(["demo", "--fast", "--out", str(tmp_path / "out"), "--json"]) == 0
     out = _json(capsys)
     files = sorted(p.name for p in (tmp_path / "out").iterdir())
-    assert files == ["khk_gms.png", "khk_signal_din7.npz", "khk_signal_din7.png", "khk_signal_ideal.npz",
-                     "khk_signal_ideal.png", "khk_summary.json"]
-    cases = out["simulation"]["cases"]
-    assert cases["din7"]["rms_g"]["vertical"] > cases["ideal"]["rms_g"]["vertical"] > 0
+    assert files == ["khk_gms.png", "khk_order_spectra.png", "khk_signal_faulty.npz", "khk_signal_healthy.npz",
+                     "khk_signals.png", "khk_summary.json", "khk_tsa.png"]
     assert json.loads((tmp_path / "out" / "khk_summary.json").read_text()) == out
     # the demo's documented job through the API: the GMS over one mesh cycle (512 points),
-    # then ideal and DIN7 (grade 7, seed 0) at 40 rps, 10 N m, 50 kHz, 0.05 s kept
-    st = get_train("khk").stages[0]
+    # then DIN7 (grade 7, seed 0) at 40 rps, 10 N m, 50 kHz, 0.06 s kept, healthy and with
+    # DEMO_FAULT; the gear's condition indicators of the vertical signal
+    train = get_train("khk")
+    st = train.stages[0]
     _, k = gms_cycle(st.geometry, st.gms, 512)
     k = np.asarray(k)
     for key, v in (("gms_min_N_per_m", k.min()), ("gms_max_N_per_m", k.max()), ("gms_mean_N_per_m", k.mean())):
         assert out[key] == pytest.approx(float(v), rel=REL), key
-    sim = Simulator(get_train("khk"), fs_hz=50_000.0, duration_s=0.05)
-    np.testing.assert_allclose(out["simulation"]["natural_frequencies_hz"], sim.natural_frequencies_hz, rtol=REL)
-    for label, spec in (("ideal", ProfileErrorSpec.ideal()), ("din7", ProfileErrorSpec(grade=7))):
-        r = sim.simulate(40.0, 10.0, spec=spec, seed=0, draws=1)
-        _same_rms(cases[label]["rms_g"], r.rms())
+    fault = parse_fault(demo_mod.DEMO_FAULT, st.geometry)
+    assert out["fault"]["tooth"] == fault.tooth == 10 and out["fault"]["wheel"] == "gear"
+    sim_f = Simulator(train, fs_hz=50_000.0, duration_s=0.06, faults=[fault])
+    sim_h = Simulator(train, fs_hz=50_000.0, duration_s=0.06, settle_s=out["simulation"]["settle_s"])
+    assert sim_h.settle_s == sim_f.settle_s == out["simulation"]["settle_s"]
+    np.testing.assert_allclose(out["simulation"]["natural_frequencies_hz"], sim_h.natural_frequencies_hz, rtol=REL)
+    cases = out["simulation"]["cases"]
+    # healthy: the faulty simulator's compiled program on the healthy system, its GMS table
+    # repeated over the fault period: the plain healthy model to the table index's round-off
+    # (mod(tau, 40) x 512 against mod(tau, 1) x 512: 1e-8 of the signal's peak)
+    for label, sim, tol in (("healthy", sim_h, 1e-7), ("faulty", sim_f, REL)):
+        r = sim.simulate(40.0, 10.0, spec=ProfileErrorSpec(grade=7), seed=0, draws=1)
+        x = r.channels["vertical"][0]
         with np.load(tmp_path / "out" / f"khk_signal_{label}.npz") as z:
-            x = z["vertical"]
-            np.testing.assert_allclose(x, r.channels["vertical"][0], rtol=REL, atol=REL * np.abs(x).max())
+            np.testing.assert_allclose(z["vertical"], x, rtol=tol, atol=tol * np.abs(x).max())
+        for ch, v in r.rms().items():
+            assert cases[label]["rms_g"][ch] == pytest.approx(v, rel=tol), (label, ch)
+        ind = D.condition_indicators(x, 50_000.0, 40, speed_hz=40.0, shaft_ratio=0.5)
+        for name, v in ind.items():
+            assert cases[label]["indicators"]["gear"][name] == pytest.approx(v, rel=100 * tol), (label, name)
+    # the spall on the gear raises the difference signal's kurtosis (FM4) and FM0
+    hi, fi = cases["healthy"]["indicators"]["gear"], cases["faulty"]["indicators"]["gear"]
+    assert fi["fm4"] > hi["fm4"] + 1.0 and fi["fm0"] > hi["fm0"]
+    # the figures: GMS (whole revolution and zoom), signals + PSD, order spectra in gear
+    # orders (mesh harmonics at 40, 80, 120), TSA / difference with tooth 10 at 90 deg
+    assert sorted(figs) == ["khk_gms.png", "khk_order_spectra.png", "khk_signals.png", "khk_tsa.png"]
+    assert len(figs["khk_gms.png"].axes) == 2 and len(figs["khk_signals.png"].axes) == 3
+    spectra = figs["khk_order_spectra.png"].axes
+    assert len(spectra) == 2
+    for ax in spectra:
+        marks = sorted(float(ln.get_xdata()[0]) for ln in ax.get_lines()
+                       if ln.get_color() == MESH_COLOR and len(ln.get_xdata()) == 2)
+        assert marks == [40.0, 80.0, 120.0]
+        assert "gear-shaft order" in ax.get_xlabel()
+    tsa = figs["khk_tsa.png"].axes
+    assert len(tsa) == 4
+    for ax in tsa:
+        assert [float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_color() == FAULT_COLOR] == [90.0]
+    # the faulty difference signal's largest excursion lies in tooth 10's passage through the
+    # mesh (90 deg to 90 + 360 x 2.65 / 40 deg)
+    eps = out["geometry"]["total_contact_ratio"]
+    ln = [c for c in tsa[3].get_lines() if len(c.get_xdata()) > 2][0]
+    a, d = np.asarray(ln.get_xdata()), np.asarray(ln.get_ydata())
+    assert 90.0 <= a[np.argmax(np.abs(d))] <= 90.0 + 360.0 * eps / 40
 
 
 def test_help_shows_units_and_version(capsys):
