@@ -35,7 +35,8 @@ def _phm09(path: Path, plot: Optional[Path]) -> dict:
         r = S.angular_resample(ds["input"].values, ds.attrs["fs_hz"], tach=ds["tach"].values,
                                pulses_per_rev=int(ds.attrs["pulses_per_rev"]), samples_per_rev=1024)
         o, a = S.order_spectrum(r.x, 1024)
-        _plot(o, a, [8, 16, 24, 32, 40, 48], (1.0, 0.2), plot, f"{path.name}: input accelerometer")
+        _plot(o, a, [8, 16, 24, 32, 40, 48], (1.0, 0.2), plot, f"{path.name}: input accelerometer",
+              ds["input"].values, float(ds.attrs["fs_hz"]), float(ds.attrs["measured_input_speed_hz"]))
         out["plot"] = str(plot)
     return out
 
@@ -64,6 +65,8 @@ def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, t
     out = {}
     first = None
     for name, x in channels.items():
+        if first is None:
+            first_x = np.asarray(x, dtype=np.float64)
         x = np.asarray(x, dtype=np.float64)
         r = S.angular_resample(x, fs, speed_hz=speed_rps, samples_per_rev=512)
         o, a = S.order_spectrum(r.x, 512)
@@ -80,22 +83,31 @@ def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, t
         if first is None:
             first = (o, a)
     if plot is not None and first is not None:
-        _plot(first[0], first[1], mesh_orders, 1.0, plot, title)
+        _plot(first[0], first[1], mesh_orders, 1.0, plot, title, first_x, fs, speed_rps)
     return out
 
 
-def _plot(o, a, mesh_orders, spacing, path, title):
+def _plot(o, a, mesh_orders, spacing, path, title, x=None, fs=None, speed_rps=None):
+    """The order spectrum (input-shaft orders, dB re 1 g) with the mesh harmonics and their
+    shaft-order sidebands marked; with the signal x [g] at fs [Hz] and the input speed
+    [rps], below it its Welch PSD (dB/Hz) with the mesh frequencies and harmonics."""
     from matplotlib.figure import Figure
 
+    from .. import signals as S
     from .._io import save_figure
-    from ..plots.signals import plot_order_spectrum
+    from ..plots.signals import plot_order_spectrum, plot_psd
 
-    fig = Figure(figsize=(9, 4), constrained_layout=True)
-    ax = fig.subplots()
-    plot_order_spectrum(o, a, mesh_orders, spacing, ax=ax, order_range=(0, 1.3 * max(mesh_orders)),
-                        log=True, title=title, n_sidebands=2)
-    sel = (o > 0.5) & (o < 1.3 * max(mesh_orders))
-    ax.set_ylim(max(np.percentile(a[sel], 1), a[sel].max() * 1e-5), a[sel].max() * 2)
+    psd = x is not None
+    fig = Figure(figsize=(10, 7.5 if psd else 4.2), constrained_layout=True)
+    axes = fig.subplots(2 if psd else 1, 1, squeeze=False)[:, 0]
+    plot_order_spectrum(o, a, mesh_orders, spacing, ax=axes[0], order_range=(0, 1.3 * max(mesh_orders)),
+                        db=True, title=f"{title}: order spectrum", n_sidebands=2)
+    if psd:
+        m = sorted(mesh_orders)
+        base = [v for i, v in enumerate(m) if not any(np.isclose(v / u, round(v / u)) for u in m[:i])]
+        f, p = S.welch_psd(np.asarray(x, np.float64), fs, nperseg=min(8192, len(x)))
+        plot_psd(f, p, ax=axes[1], mesh_hz=[b * speed_rps for b in base], n_harmonics=int(fs / 2 / (base[0] * speed_rps)),
+                 freq_range=(0.0, fs / 2), title=f"{title}: Welch PSD ({min(8192, len(x))} points)")
     save_figure(fig, path)
 
 

@@ -215,7 +215,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                           **({"eccentricity_um": dataclasses.asdict(ecc)} if ecc is not None else {}),
                           **({"pitch": dataclasses.asdict(pitch)} if pitch is not None else {})})
     _report(res, preset, f"deviations {Path(deviations).name}" if deviations else f"grade {grade}", out, plot,
-            as_json)
+            as_json, speed=speed)
 
 
 def _input_files(params, deviations, speed_profile) -> list:
@@ -324,7 +324,7 @@ def _modulation_options(ecc_um, ecc_p, ecc_g, phase, pitch_grade, fpt, resonance
     return ecc, pitch, chain
 
 
-def _report(res, preset, what, out, plot, as_json, extra=None):
+def _report(res, preset, what, out, plot, as_json, extra=None, speed=None):
     rms = res.rms()
     summary = {"preset": preset, "speed_rps": res.speed_rps, "load_nm": res.load_nm, "fs_hz": res.fs_hz,
                "duration_s": len(res.t) / res.fs_hz, **{k: v for k, v in res.meta.items()},
@@ -333,17 +333,38 @@ def _report(res, preset, what, out, plot, as_json, extra=None):
         res.save(out)
         summary["out"] = str(out)
     if plot is not None:
-        from .._io import save_figure
-        from ..plots.signals import plot_signal
-
-        save_figure(plot_signal(res.t, {k: v[0] for k, v in res.channels.items()}, res.fs_hz,
-                                title=f"{preset}: {res.speed_rps:g} rps, {res.load_nm:g} N m, {what}"), plot)
+        _plot(res, preset, what, plot, speed)
         summary["plot"] = str(plot)
     if as_json:
         echo_json(summary)
     else:
         typer.echo(f"{preset} {res.speed_rps:g} rps {res.load_nm:g} N m {what} ({res.meta['draws']} draw(s)): "
                    + ", ".join(f"{k} {v:.4g} {_unit(k)}" for k, v in rms.items()))
+
+
+def _plot(res, preset, what, path, speed=None):
+    """The first draw's figure (`gearjax.plots.signals.plot_signal`): per channel the signal
+    and its Welch PSD with the mesh frequency marked (a spectrogram with the mesh-order
+    tracks when the speed varies), and the order spectrum of the first acceleration."""
+    import numpy as np
+
+    from .._io import save_figure
+    from ..plots.signals import plot_signal
+    from ..presets import get_train
+
+    train = get_train(preset, **(res.meta.get("geometry_overrides") or {}))
+    mesh = [1.0 * train.stages[0].geometry.teeth_pinion]
+    if len(train.stages) == 2:
+        g = train.stages[0].geometry
+        mesh.append(train.stages[1].geometry.teeth_pinion * g.teeth_pinion / g.teeth_gear)
+    sp = res.speed_rps
+    if speed is not None and not isinstance(speed, (int, float)):
+        import jax.numpy as jnp
+
+        sp = np.asarray(speed.speed_rps(jnp.asarray(res.t)))
+    save_figure(plot_signal(res.t, {k: v[0] for k, v in res.channels.items()}, res.fs_hz,
+                            title=f"{preset}: {res.speed_rps:g} rps (mean), {res.load_nm:g} N m, {what}",
+                            mesh_orders=mesh, speed_rps=sp, units={k: _unit(k) for k in res.channels}), path)
 
 
 def _unit(channel: str) -> str:
