@@ -33,7 +33,7 @@ _API = {
     "PRESETS": "presets", "get_preset": "presets", "get_train": "presets", "gms_options_for": "presets",
     "draw_keys": "random",
     "MeasurementChain": "chain", "Resonance": "chain",
-    "Eccentricity": "mesh.modulation", "PitchErrorSpec": "mesh.modulation", "modulated_excitations": "mesh.modulation",
+    "Eccentricity": "mesh.modulation", "PitchErrorSpec": "mesh.modulation", "modulated_excitations": "dynamics.modulated",
     "condition_indicators": "diagnostics",
     **{n: "dynamics.speed" for n in ("SpeedProfile", "ConstantSpeed", "RampSpeed", "TableSpeed", "FluctuatingSpeed",
                                      "LoadProfile", "ConstantLoad", "PeriodicLoad", "RandomLoad")},

@@ -16,7 +16,7 @@ Presets:
   and its rig: bearings 1.9e8 N/m, tilting stiffness 1e8 N m/rad, shafts radius 10 mm,
   lengths 200 and 600 mm, brake 4.5e-3 kg m^2, modal zeta 0.05; and its profile-deviation
   conventions (`deviations`: rows uniform in radius, spline, the error force looked up by
-  the nominal input angle; `gearjax.mesh.deviations.deviation_conventions_for`).
+  the nominal input angle; `deviation_conventions_for`).
 - `ross_62_62`: m 2 mm, 62:62, W 20 mm, bore diameter 35 mm, E 206 GPa, nu 0.3,
   rho 7810, no relief (the ROSS rotordynamics library's gear pair).
 - `phm09_helical`: two-stage helical train with the PHM09 gearbox's teeth (16:48, then
@@ -29,11 +29,12 @@ from __future__ import annotations
 import dataclasses
 from typing import Optional
 
+from .mesh.deviations import DeviationConventions, ProfileErrorSpec
 from .mesh.geometry import GearPairConfig
 from .mesh.stiffness import GMSOptions, gms_method
 
 __all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "preset", "get_preset", "get_train", "gms_options_for",
-           "preset_names"]
+           "preset_names", "deviation_conventions_for", "profile_errors_for"]
 
 DEFAULT_PRESET = "khk"
 
@@ -129,7 +130,6 @@ def gms_options_for(name: str, mode: Optional[str] = None, slice_width_um: Optio
 def get_train(name: str, rig=None, stage: int = 0, gms: Optional[GMSOptions] = None, **geometry_overrides):
     """The preset's `TrainConfig`; geometry overrides apply to `stage` (default the first)."""
     from .dynamics.train import RigConfig, Stage, TrainConfig
-    from .mesh.deviations import DeviationConventions
 
     p = preset(name)
     _stage_index(p, stage)
@@ -139,3 +139,21 @@ def get_train(name: str, rig=None, stage: int = 0, gms: Optional[GMSOptions] = N
                    for j in range(p.n_stages))
     rig = RigConfig(**dict(p.rig)) if rig is None else rig
     return TrainConfig(stages=stages, rig=rig)
+
+
+def deviation_conventions_for(preset_name: str, **overrides) -> DeviationConventions:
+    """The preset's `DeviationConventions` (its `deviations` pairs), with overrides
+    (None = keep). Physical defaults unless the preset says otherwise."""
+    kw = dict(preset(preset_name).deviations)
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    unknown = set(kw) - {f.name for f in dataclasses.fields(DeviationConventions)}
+    if unknown:
+        raise ValueError(f"unknown deviation convention field(s): {', '.join(sorted(unknown))}")
+    return DeviationConventions(**kw)
+
+
+def profile_errors_for(preset_name: str, **kw) -> ProfileErrorSpec:
+    """A `ProfileErrorSpec` (keywords: its fields) with the preset's deviation conventions
+    (`deviation_conventions_for`): `profile_errors_for("bgu_spur_17_38", grade=7)` draws
+    as the group's model."""
+    return ProfileErrorSpec(conventions=deviation_conventions_for(preset_name), **kw)

@@ -184,7 +184,8 @@ print(f"notebook time {time.time() - T0:.1f} s")
 
 # %%
 import gearjax as _gj
-from gearjax.mesh.deviations import deviation_conventions_for, load_deviations
+from gearjax.mesh.deviations import load_deviations
+from gearjax.presets import deviation_conventions_for
 from gearjax.mesh.excitation import deviation_excitation
 from gearjax.presets import gms_options_for
 

@@ -36,7 +36,7 @@ from gearjax.mesh.deviations import ProfileErrorSpec, DeviationConventions
 from gearjax.dynamics.assembly import modal_basis
 from gearjax.signals import welch_psd
 from gearjax.dynamics.simulate import SimResult, Simulator
-from gearjax.presets import get_train
+from gearjax.presets import get_train, profile_errors_for
 from gearjax.random import draw_keys
 
 from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
@@ -152,7 +152,7 @@ print(f"notebook time {time.time() - T0:.1f} s")
 #
 # On the `bgu_spur_17_38` preset (the group's public spur model) at 40 rps, 10 N m, the
 # reference gives the RMS of five DIN7 seeds. gearjax's own DIN7 draws are simulated with
-# the reference's deviation conventions (`ProfileErrorSpec.for_preset`: rows uniform in
+# the reference's deviation conventions (`profile_errors_for`: rows uniform in
 # radius, spline, the error force looked up by the nominal input angle) and with the
 # physical default (the error force at the stiffness' phase, exact Eq. 14, linear
 # noise); docs/excitation.md explains the difference (mostly the lookup phase). Full
@@ -166,7 +166,7 @@ if (REF / "s17_38_din7_seeds.csv").is_file():
     n_draws, dur_b = (2, 0.1) if FAST else (10, 0.95)
     sim_b = Simulator(get_train("bgu_spur_17_38"), fs_hz=50_000.0, duration_s=dur_b, settle_s=0.25,
                       channels=("vertical",))
-    groups = {"reference's conventions": ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7),
+    groups = {"reference's conventions": profile_errors_for("bgu_spur_17_38", grade=7),
               "physical conventions": ProfileErrorSpec(grade=7, conventions=DeviationConventions())}
     # lane 0 of each batch: the same tables times zero, i.e. ideal gears (the excitation is
     # linear in the errors); lanes 1..n: the draws of `simulate(seed=0, draws=n_draws)`

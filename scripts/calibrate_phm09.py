@@ -65,7 +65,7 @@ import numpy as np
 import pandas as pd
 
 import gearjax  # noqa: F401
-from gearjax.calibrate import CalibrationConfig, calibrate
+from gearjax.calibrate import CalibrationConfig, calibrate, calibrated_model
 from gearjax.calibrate.problem import CalibrationProblem
 from gearjax.calibrate.scan import geometry_grid, scan_geometry
 from gearjax.data.phm09 import measured_table
@@ -306,7 +306,7 @@ def main(argv=None):
     if left_out:
         loso = []
         for s_out, (r2, _, g2, _) in zip(left_out, fits[1:]):
-            model = r2.model()
+            model = calibrated_model(r2)
             te = df[df["nominal_speed_hz"] == s_out].groupby(["load_label", "channel"])["rms_g"] \
                 .apply(lambda v: float(np.exp(np.mean(np.log(v)))))
             without = held_out_without_lines(problems[0], r2, g2, s_out) if a.rms_without_orders else None

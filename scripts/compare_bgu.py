@@ -137,7 +137,8 @@ class Comparison:
     def __init__(self, ref_dir: Path = TEST_REF, short: bool = False, draws: int = 10,
                  conventions: str = "reference"):
         import gearjax  # noqa: F401  (float64)
-        from gearjax.mesh.deviations import DeviationConventions, deviation_conventions_for
+        from gearjax.mesh.deviations import DeviationConventions
+        from gearjax.presets import deviation_conventions_for
         from gearjax.presets import get_preset, get_train, gms_options_for
 
         if conventions not in ("reference", "physical"):
@@ -231,7 +232,8 @@ class Comparison:
     def eccentricity(self) -> dict:
         """20 um on both wheels over one hunting cycle: RMS against the summary (full) or the
         short copy's first 0.25 s (--short), sidebands against the whole-record spectrum."""
-        from gearjax.mesh.modulation import Eccentricity, modulated_excitations
+        from gearjax.dynamics.modulated import modulated_excitations
+        from gearjax.mesh.modulation import Eccentricity
 
         case = ECCENTRICITY
         sim = self.simulator(FULL_S)

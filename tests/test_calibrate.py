@@ -115,7 +115,7 @@ def test_synthetic_recovery(synthetic):
     assert len(res.loss_history) >= 2 and res.n_solves > 0 and res.wall_s > 0
     d = res.to_dict()
     assert d["gain"]["vertical"] == pytest.approx(v["gain_vertical"])
-    model = res.model()
+    model = calibrated_model(res)
     assert model.gains == {c: pytest.approx(v[f"gain_{c}"]) for c in CH}
     assert float(model.damping[0]) == pytest.approx(v["damping"])
     assert model.spec.scale_f_f == pytest.approx(v["error_scale"])

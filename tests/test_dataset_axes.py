@@ -364,7 +364,8 @@ def test_lane_modulation_equals_modulated_excitations(pitch):
     draw scaled, exact to rounding; pitch_grade: per-grade draws selected by lane)."""
     import gearjax.datasets as D
     from gearjax.datasets import lanes, runner
-    from gearjax.mesh.modulation import Eccentricity, PitchErrorSpec, modulated_excitations
+    from gearjax.dynamics.modulated import modulated_excitations
+    from gearjax.mesh.modulation import Eccentricity, PitchErrorSpec
     from gearjax.random import draw_keys
 
     text = AXES_SPEC.replace("ecc_gear_um", 'ecc_pinion_um = [12.0]\necc_gear_um').replace("[advanced]", pitch + "\n[advanced]")

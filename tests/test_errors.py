@@ -155,7 +155,8 @@ def test_iso_source_uses_each_wheels_diameter():
 
 
 # ------------------------------------------------------------------ conventions, helix slope (issue 13)
-from gearjax.mesh.deviations import (DeviationConventions, deviation_conventions_for,  # noqa: E402
+from gearjax.presets import deviation_conventions_for  # noqa: E402
+from gearjax.mesh.deviations import (DeviationConventions,  # noqa: E402
                                      deviations_from_errors, helix_slope_tolerance_um, row_coordinates)
 
 

@@ -100,7 +100,8 @@ def test_cli_errors_and_gms_fault_figures(tmp_path, capsys):
     same computation in the same process: 1e-9 relative) and draw their figures; a bad
     fault is refused before any work."""
     from gearjax.cli.app import main
-    from gearjax.mesh.deviations import ProfileErrorSpec, deviation_conventions_for, draw_profile_errors
+    from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors
+    from gearjax.presets import deviation_conventions_for
     from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation
 
     rel = 1e-9

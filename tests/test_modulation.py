@@ -17,9 +17,10 @@ import numpy as np
 import pytest
 
 from gearjax.dynamics.simulate import Simulator
+from gearjax.dynamics.modulated import eccentricity_excitation, modulated_excitations
 from gearjax.mesh.modulation import (Eccentricity, EccentricityForce, PitchErrorSpec, SumExcitation,
                                      combine_excitations, draw_pitch_deviations, eccentricity_displacement,
-                                     eccentricity_excitation, modulated_excitations, pitch_tolerances)
+                                     pitch_tolerances)
 from gearjax.presets import get_preset, get_train
 from gearjax.random import draw_keys
 

@@ -17,11 +17,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearjax.mesh.deviations import (DeviationConventions, ProfileErrorSpec, deviation_conventions_for,
+from gearjax.mesh.deviations import (DeviationConventions, ProfileErrorSpec,
                                      deviations_from_errors, draw_profile_errors, load_deviations, save_deviations,
                                      tooth_deviations)
 from gearjax.mesh.excitation import deviation_excitation
-from gearjax.presets import get_preset, gms_options_for
+from gearjax.presets import deviation_conventions_for, get_preset, gms_options_for, profile_errors_for
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "tests" / "data" / "bgu-spur"
@@ -51,7 +51,7 @@ def test_preset_uses_the_reference_conventions():
     # every other preset keeps the physical default
     for name in ("khk", "ross_62_62", "phm09_helical"):
         assert deviation_conventions_for(name) == DeviationConventions()
-    assert ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7).conventions == REF_CONV
+    assert profile_errors_for("bgu_spur_17_38", grade=7).conventions == REF_CONV
 
 
 @pytest.mark.parametrize("case", REPLAYS)
@@ -155,7 +155,7 @@ def test_draws_with_reference_conventions_are_reference_matrices():
     """A draw under the reference's conventions is Eq. 14 sampled at the rows (uniform in
     radius, s the roll fraction, gear flipped), and its excitation equals the replay of
     that matrix: the random draws and the replays share one path."""
-    spec = ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7)
+    spec = profile_errors_for("bgu_spur_17_38", grade=7)
     err = draw_profile_errors(jax.random.key(5), SPUR, spec)
     dev = deviations_from_errors(err, SPUR, "reference")
     p = SPUR.to_runtime()

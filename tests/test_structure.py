@@ -17,18 +17,10 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parents[1] / "gearjax"
 
 # (importing module, imported module) pairs that run up a layer
-KNOWN_UPWARD = {
-    ("gearjax.mesh.modulation", "gearjax.dynamics.simulate"),
-    ("gearjax.mesh.modulation", "gearjax.dynamics.assembly"),
-    ("gearjax.mesh.modulation", "gearjax.dynamics.train"),
-    ("gearjax.mesh.deviations", "gearjax.presets"),
-}
+KNOWN_UPWARD = set()      # mesh.modulation -> dynamics (x3) and mesh.deviations -> presets: moved (issue 38)
 # import circles, each as the sorted tuple of its modules
 KNOWN_CIRCLES = {
     ("gearjax.mesh.crowning", "gearjax.mesh.stiffness"),
-    ("gearjax.dynamics.train", "gearjax.mesh.deviations", "gearjax.presets"),
-    ("gearjax.dynamics.simulate", "gearjax.mesh.modulation"),
-    ("gearjax.calibrate.model", "gearjax.calibrate.result"),
 }
 # what each layer must not import (prefixes)
 FORBIDDEN = {

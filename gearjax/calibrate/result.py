@@ -156,8 +156,3 @@ class CalibrationResult:
         """Write the fit JSON (plus `extra` keys) atomically."""
         return write_json(path, jsonable({**self.to_dict(), **(extra or {})}))
 
-    def model(self, preset: Optional[str] = None):
-        """The calibrated model of this fit (`gearjax.calibrate.CalibratedModel`)."""
-        from .model import calibrated_model
-
-        return calibrated_model(self, preset)

@@ -197,7 +197,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                     faults=tuple(tuple(faults) if j == stage else () for j in range(len(train.stages))))
     speed, load_arg = profiles.build(sim.settle_s)
     if ecc is not None or pitch is not None:
-        from ..mesh.modulation import modulated_excitations
+        from ..dynamics.modulated import modulated_excitations
 
         mod = modulated_excitations(sim, draws, spec=None if excitations is not None or spec.is_ideal else spec,
                                     base=excitations, eccentricity=ecc, pitch=pitch, seed=seed, load_nm=load,

@@ -83,8 +83,9 @@ def _lane(L, key, default=0.0):
 
 def _modulation(spec, sim, L, keys, lookup) -> list:
     """Batched eccentricity and pitch excitations of the first stage (lanes of L)."""
+    from ..dynamics.modulated import eccentricity_excitation
     from ..mesh.modulation import (PITCH_STREAM, Eccentricity, EccentricityForce, PitchErrorSpec,
-                                   draw_pitch_deviations, eccentricity_excitation, pitch_excitation)
+                                   draw_pitch_deviations, pitch_excitation)
 
     train, st = sim.train, sim.train.stages[0]
     W = len(L["sample"])

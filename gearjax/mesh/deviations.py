@@ -57,7 +57,7 @@ from .tolerances import SOURCES, ProfileTolerances, iso_round, profile_tolerance
 
 __all__ = ["ProfileErrorSpec", "WheelErrors", "ProfileErrors", "draw_profile_errors", "e_wheel",
            "wheel_profiles", "profile_coordinates", "check_key", "ideal_profile_errors",
-           "DeviationConventions", "deviation_conventions_for", "ToothDeviations", "tooth_deviations",
+           "DeviationConventions", "ToothDeviations", "tooth_deviations",
            "deviations_from_errors", "load_deviations", "save_deviations", "row_coordinates",
            "helix_slope_tolerance_um", "PROFILE_COORDINATES"]
 
@@ -89,7 +89,7 @@ class DeviationConventions:
         "nominal" both are the same.
 
     `DeviationConventions()` is the physical default; `DeviationConventions.reference()`
-    the group's model's (the `bgu_spur_17_38` preset's, `deviation_conventions_for`).
+    the group's model's (the `bgu_spur_17_38` preset's, `gearjax.presets.deviation_conventions_for`).
     """
 
     grid: str = "roll"
@@ -110,19 +110,6 @@ class DeviationConventions:
     def analytic(self) -> bool:
         """True when draws use the exact-evaluation quadrature (roll grid, linear)."""
         return self.grid == "roll" and self.interpolation == "linear"
-
-
-def deviation_conventions_for(preset_name: str, **overrides) -> DeviationConventions:
-    """The preset's `DeviationConventions` (its `deviations` pairs), with overrides
-    (None = keep). Physical defaults unless the preset says otherwise."""
-    from ..presets import preset
-
-    kw = dict(getattr(preset(preset_name), "deviations", ()))
-    kw.update({k: v for k, v in overrides.items() if v is not None})
-    unknown = set(kw) - {f.name for f in dataclasses.fields(DeviationConventions)}
-    if unknown:
-        raise ValueError(f"unknown deviation convention field(s): {', '.join(sorted(unknown))}")
-    return DeviationConventions(**kw)
 
 
 def helix_slope_tolerance_um(grade: int, diameter_mm: float, face_width_mm: float) -> float:
@@ -160,7 +147,7 @@ class ProfileErrorSpec:
         model have no helix deviation).
     f_Hbeta_um: override of that nominal [um, >= 0]; giving it switches the term on.
     conventions: `DeviationConventions` (physical default; a preset's from
-        `ProfileErrorSpec.for_preset`).
+        `gearjax.presets.profile_errors_for`).
     """
 
     grade: int = 7
@@ -227,12 +214,6 @@ class ProfileErrorSpec:
     def ideal(cls) -> "ProfileErrorSpec":
         """Ideal gears: no profile errors (grade 0 of the reference's table)."""
         return cls(grade=0, source="bgu")
-
-    @classmethod
-    def for_preset(cls, preset_name: str, **kw) -> "ProfileErrorSpec":
-        """A spec with the preset's deviation conventions (`deviation_conventions_for`):
-        `ProfileErrorSpec.for_preset("bgu_spur_17_38", grade=7)` draws as the group's model."""
-        return cls(conventions=deviation_conventions_for(preset_name), **kw)
 
     @property
     def has_helix_slope(self) -> bool:

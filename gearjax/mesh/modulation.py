@@ -59,9 +59,9 @@ import numpy as np
 from .. import _checks
 from .._interp import periodic_interp
 
-__all__ = ["Eccentricity", "EccentricityForce", "SumExcitation", "eccentricity_excitation", "PitchErrorSpec",
-           "pitch_tolerances", "draw_pitch_deviations", "pitch_excitation", "combine_excitations",
-           "modulated_excitations", "PITCH_STREAM", "eccentricity_displacement"]
+__all__ = ["Eccentricity", "EccentricityForce", "SumExcitation", "PitchErrorSpec", "pitch_tolerances",
+           "draw_pitch_deviations", "pitch_excitation", "combine_excitations", "stage_lookup", "PITCH_STREAM",
+           "eccentricity_displacement"]
 
 #: fold-in tag of the pitch-deviation stream (distinct from train-stage indices)
 PITCH_STREAM = 0x70697463
@@ -136,56 +136,11 @@ def eccentricity_displacement(alpha_rad, theta_in, theta_out, e_in_m, e_out_m):
     return e_out_m * jnp.sin(alpha_rad + theta_out) - e_in_m * jnp.sin(alpha_rad + theta_in)
 
 
-def _stage_of(train, stage: int):
-    from ..dynamics.train import TrainConfig
-
-    if not isinstance(train, TrainConfig):
-        raise ValueError(f"train must be a TrainConfig (gearjax.get_train), got {type(train).__name__}")
-    _checks.integer("stage", stage, 0, len(train.stages) - 1)
-    return train.stages[stage]
-
-
 def stage_lookup(st) -> str:
     """The phase a stage's profile excitation is looked up by: its deviation conventions'
     `excitation_phase` ("mesh", the default, or "nominal")."""
     conv = getattr(st, "deviations", None)
     return getattr(conv, "excitation_phase", "mesh") if conv is not None else "mesh"
-
-
-def eccentricity_excitation(train, eccentricity: Eccentricity, stage: int = 0, *, load_nm: Optional[float] = None,
-                            n_phase: int = 512, lookup: Optional[str] = None) -> EccentricityForce:
-    """The `EccentricityForce` of one stage of a train (validated).
-
-    load_nm: the brake torque, required for a crowned mesh (its loaded GMS depends on it);
-    n_phase: GMS points per mesh period (the Simulator's default 512); lookup: default
-    the stage's deviation conventions' excitation phase (so that it adds to the stage's
-    profile-error excitation; "nominal" on `bgu_spur_17_38`, as the group's model)."""
-    from ..dynamics.assembly import mesh_vectors
-    from .stiffness import gms_cycle
-
-    if not isinstance(eccentricity, Eccentricity):
-        raise ValueError(f"eccentricity must be an Eccentricity, got {type(eccentricity).__name__}")
-    st = _stage_of(train, stage)
-    _checks.integer("n_phase", n_phase, 16, 1_000_000)
-    lookup = stage_lookup(st) if lookup is None else _checks.choice("lookup", lookup, ("mesh", "nominal"))
-    p, g = train.mesh_wheels()[stage]
-    sense = 1.0 if stage == 0 else -1.0          # the driver's sense of rotation (assembly.assemble)
-    h0, _ = mesh_vectors(train.dof_names, p, g, st.geometry.to_runtime(), sense)
-    names = train.dof_names
-    hx = np.array([h0[names.index(f"x_{p}")], h0[names.index(f"x_{g}")]])
-    hy = np.array([h0[names.index(f"y_{p}")], h0[names.index(f"y_{g}")]])
-    geo = st.geometry
-    if geo.crowning_um > 0:
-        if load_nm is None:
-            raise ValueError("load_nm is required: the stage is crowned, so its GMS depends on the load")
-        _, k = gms_cycle(geo, st.gms, n_phase, load_nm=load_nm)
-    else:
-        _, k = gms_cycle(geo, st.gms, n_phase)
-    e = eccentricity
-    return EccentricityForce(gms=jnp.asarray(k), e_m=jnp.asarray([e.pinion_eccentricity_um, e.gear_eccentricity_um]) * 1e-6,
-                             phase=jnp.deg2rad(jnp.asarray([e.pinion_phase_deg, e.gear_phase_deg])),
-                             hx=jnp.asarray(hx), hy=jnp.asarray(hy), teeth=(geo.teeth_pinion, geo.teeth_gear),
-                             lookup=lookup)
 
 
 # ---------------------------------------------------------------------- sums
@@ -312,58 +267,3 @@ def pitch_excitation(geometry, P_pinion, P_gear, options=None, conventions=None)
     Dg = np.repeat(G[..., None, :], n, axis=-2)
     dev = tooth_deviations(Dp, Dg, coordinate="roll", unit="m", geometry=geometry)
     return deviation_excitation(geometry, dev, GMSOptions() if options is None else options, conventions)
-
-
-# ---------------------------------------------------------------------- one call for a simulator
-def modulated_excitations(sim, draws: int = 1, *, spec=None, eccentricity: Optional[Eccentricity] = None,
-                          pitch: Optional[PitchErrorSpec] = None, seed: int = 0, load_nm: Optional[float] = None,
-                          stage: int = 0, base: Optional[tuple] = None):
-    """The `excitations` argument of `sim.simulate(speed, load, draws=draws, excitations=...)`
-    with profile errors (spec: `ProfileErrorSpec`, drawn exactly as `sim.simulate(spec=...,
-    seed=...)` draws them; or base: given batched excitations, one per stage, e.g.
-    `excitation.train_excitations` of explicit deviations), eccentricity and pitch
-    deviations (on stage `stage`; pitch draw i uses fold_in(fold_in(key(seed), i),
-    PITCH_STREAM)). One batched excitation per stage (leading axis draws), None for a
-    stage with nothing; None when nothing at all."""
-    from ..dynamics.simulate import Simulator
-    from ..random import check_seed, draw_keys
-
-    if not isinstance(sim, Simulator):
-        raise ValueError(f"sim must be a Simulator, got {type(sim).__name__}")
-    draws = _checks.integer("draws", draws, 1, 1_000_000)
-    check_seed(seed)
-    if eccentricity is not None and not isinstance(eccentricity, Eccentricity):
-        raise ValueError(f"eccentricity must be an Eccentricity, got {type(eccentricity).__name__}")
-    if pitch is not None and not isinstance(pitch, PitchErrorSpec):
-        raise ValueError(f"pitch must be a PitchErrorSpec, got {type(pitch).__name__}")
-    train = sim.train
-    st = _stage_of(train, stage)
-    keys = draw_keys(seed, np.arange(draws))
-    if base is not None:
-        if spec is not None:
-            raise ValueError("give spec (random profile errors) or base (given excitations), not both")
-        if not isinstance(base, (tuple, list)) or len(base) != len(train.stages):
-            raise ValueError(f"base must be a tuple of {len(train.stages)} excitations (one per stage, None allowed)")
-        base = tuple(base)
-    else:
-        base = sim.draw_excitations(keys, spec) if spec is not None else None
-        base = tuple(base) if base is not None else (None,) * len(train.stages)
-    extra = []
-    if eccentricity is not None and not eccentricity.is_zero:
-        ecc = eccentricity_excitation(train, eccentricity, stage, load_nm=load_nm,
-                                      lookup=getattr(base[stage], "lookup", None))
-        extra.append(jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (draws,) + jnp.shape(v)), ecc))
-    if pitch is not None:
-        pkeys = jax.vmap(lambda k: jax.random.fold_in(k, PITCH_STREAM))(keys)
-        P, G = jax.vmap(lambda k: draw_pitch_deviations(k, st.geometry, pitch))(pkeys)
-        if float(jnp.max(jnp.abs(P))) > 0 or float(jnp.max(jnp.abs(G))) > 0:
-            conv = st.deviations
-            lk = getattr(base[stage], "lookup", None)
-            if lk is not None and conv is not None and conv.excitation_phase != lk:
-                conv = dataclasses.replace(conv, excitation_phase=lk)
-            extra.append(pitch_excitation(st.geometry, P, G, st.gms, conv))
-    out = list(base)
-    out[stage] = combine_excitations(base[stage], *extra)
-    if all(e is None for e in out):
-        return None
-    return tuple(out)
