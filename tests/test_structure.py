@@ -3,7 +3,8 @@ no private name used outside its package, layers that import one way, no import 
 
 Layers (lowest first): gearjax's own top-level modules (`_checks`, `_io`, `random`, ...),
 `mesh` (geometry, stiffness, errors, faults: pure functions), `dynamics` (assembly and the
-solvers), then `datasets` and `calibrate`, then `cli`. A layer imports only from those
+solvers), `presets` (which builds trains), then `datasets` and `calibrate`, then `cli`
+(docs/architecture.md). A layer imports only from those
 below it. Imports inside functions count: they hide a circle, they do not remove it.
 
 KNOWN_* are the violations the code has today, each to be removed by issue 38 (the
@@ -26,7 +27,7 @@ KNOWN_CIRCLES = {
 FORBIDDEN = {
     "gearjax.mesh": ("gearjax.dynamics", "gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli",
                      "gearjax.plots"),
-    "gearjax.dynamics": ("gearjax.datasets", "gearjax.calibrate", "gearjax.cli"),
+    "gearjax.dynamics": ("gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli"),
     "gearjax.datasets": ("gearjax.cli", "gearjax.calibrate"),
     "gearjax.calibrate": ("gearjax.cli", "gearjax.datasets"),
 }
