@@ -29,7 +29,7 @@ _API = {
     "ProfileErrorSpec": "mesh.deviations", "draw_profile_errors": "mesh.deviations",
     "GearPair": "mesh.geometry", "GearPairConfig": "mesh.geometry",
     "GMSOptions": "mesh.stiffness", "PaperGMS": "mesh.stiffness", "SmoothGMS": "mesh.stiffness",
-    "gms_cycle": "mesh.stiffness", "mesh_stiffness": "mesh.stiffness", "stiffness_table": "mesh.stiffness",
+    "gms_cycle": "mesh.gms", "mesh_stiffness": "mesh.stiffness", "stiffness_table": "mesh.stiffness",
     "PRESETS": "presets", "get_preset": "presets", "get_train": "presets", "gms_options_for": "presets",
     "draw_keys": "random",
     "MeasurementChain": "chain", "Resonance": "chain",

@@ -171,7 +171,7 @@ class Comparison:
 
     def gms_max(self) -> float:
         if self._gms_max is None:
-            from gearjax.mesh.stiffness import gms_cycle
+            from gearjax.mesh.gms import gms_cycle
 
             self._gms_max = float(np.max(np.asarray(gms_cycle(self.cfg, self.opts, 4096)[1])))
         return self._gms_max

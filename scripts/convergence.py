@@ -22,7 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import gearjax  # noqa: E402,F401
 from gearjax.presets import get_preset  # noqa: E402
-from gearjax.mesh.stiffness import GMSOptions, PaperGMS, gms_cycle  # noqa: E402
+from gearjax.mesh.gms import gms_cycle  # noqa: E402
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS  # noqa: E402
 
 
 def _timed(cfg, opts, n):

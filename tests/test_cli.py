@@ -15,7 +15,7 @@ from gearjax.dynamics.assembly import assemble, natural_frequencies
 from gearjax.dynamics.simulate import Simulator
 from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors
 from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation
-from gearjax.mesh.stiffness import gms_cycle
+from gearjax.mesh.gms import gms_cycle
 from gearjax.presets import deviation_conventions_for, get_preset, get_train, gms_options_for, preset_names
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"

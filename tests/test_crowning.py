@@ -9,7 +9,8 @@ import pytest
 from gearjax.cli.app import main
 from gearjax.dynamics.simulate import Simulator
 from gearjax.mesh.crowning import _mesh_force, crowned_mesh, loaded_mesh
-from gearjax.mesh.stiffness import GMSOptions, PaperGMS, default_n_pairs, gms_cycle, stiffness_table
+from gearjax.mesh.gms import gms_cycle
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS, default_n_pairs, stiffness_table
 from gearjax.presets import get_preset, get_train
 
 

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from gearjax.mesh import faults as F
-from gearjax.mesh.stiffness import GMSOptions, PaperGMS, gms_cycle
+from gearjax.mesh.gms import gms_cycle
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS
 from gearjax.presets import get_preset, get_train, gms_options_for
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from gearjax.presets import get_preset, gms_options_for
-from gearjax.mesh.stiffness import GMSOptions, PaperGMS, StiffnessTable, gms_method, gms_cycle, hertz_stiffness_per_width, mesh_stiffness, single_pair_stiffness, stiffness_table
+from gearjax.mesh.gms import gms_cycle
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS, StiffnessTable, gms_method, hertz_stiffness_per_width, mesh_stiffness, single_pair_stiffness, stiffness_table
 
 
 def _load(ref_dir, name):

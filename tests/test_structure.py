@@ -20,9 +20,7 @@ PKG = Path(__file__).resolve().parents[1] / "gearjax"
 # (importing module, imported module) pairs that run up a layer
 KNOWN_UPWARD = set()      # mesh.modulation -> dynamics (x3) and mesh.deviations -> presets: moved (issue 38)
 # import circles, each as the sorted tuple of its modules
-KNOWN_CIRCLES = {
-    ("gearjax.mesh.crowning", "gearjax.mesh.stiffness"),
-}
+KNOWN_CIRCLES = set()     # the four of 2026-12-24 (docs/architecture.md) are gone
 # what each layer must not import (prefixes)
 FORBIDDEN = {
     "gearjax.mesh": ("gearjax.dynamics", "gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli",

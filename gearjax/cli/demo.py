@@ -2,8 +2,8 @@
 
 A healthy pair and the same pair with a fault on the gear (`DEMO_FAULT`), both with DIN 7
 profile errors (seed 0) at 40 rps, 10 N m, 50 kHz (0.25 s kept; `--fast`: 0.06 s, one
-revolution of the gear): the GMS of both, their signals and Welch PSDs, their order
-spectra in the gear's shaft orders, their TSA and difference signals over one gear
+revolution of the gear): the GMS of both, their signals and Welch PSDs, the order
+spectra of their TSAs in the gear's shaft orders, their TSA and difference signals over one gear
 revolution, and the gear's condition indicators (`gearjax.diagnostics`), printed and in
 the JSON summary. One compiled program serves both: the faulty `Simulator`, and the same
 simulator on the healthy system with its GMS table repeated over the fault period
@@ -53,7 +53,7 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
     from ..dynamics.simulate import Simulator
     from ..mesh.deviations import ProfileErrorSpec
     from ..mesh.faults import fault_label, faulty_gms, parse_fault
-    from ..mesh.stiffness import gms_cycle
+    from ..mesh.gms import gms_cycle
     from ..plots.diagnostics import plot_tsa_difference, rotate_revolution
     from ..plots.gms import plot_gms_fault_zoom
     from ..plots.signals import plot_order_spectrum, plot_signal_comparison
@@ -88,10 +88,10 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
         start = SPEED_RPS * r.t[0] * z_p / z_g     # gear revolutions since tooth 0 engaged (t = 0)
         tsas[label] = rotate_revolution(D.time_synchronous_average(x, r.fs_hz, speed_hz=SPEED_RPS,
                                                                    samples_per_rev=spr, shaft_ratio=ratio), start)
-        ang = S.angular_resample(x, r.fs_hz, speed_hz=SPEED_RPS * ratio, samples_per_rev=spr)
-        orders[label] = S.order_spectrum(ang.x, spr)
+        orders[label] = S.order_spectrum(tsas[label], spr)      # integer gear orders (the TSA's lines)
+        n_rev = int(np.floor((len(x) - 1) / r.fs_hz * SPEED_RPS * ratio + 1e-9))
         res[label] = r
-        cases[label] = {"rms_g": r.rms(), "gear_revolutions": int(ang.n_rev),
+        cases[label] = {"rms_g": r.rms(), "gear_revolutions": n_rev,
                         "indicators": {"gear": {k_: (None if isinstance(v, float) and not np.isfinite(v) else v)
                                                 for k_, v in ind.items()}}}
         write_npz(out / f"{preset}_signal_{label}.npz", t=r.t, speed_rps=SPEED_RPS, fs_hz=r.fs_hz,
@@ -112,9 +112,9 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
     for ax, lab, col in zip(axes, ("healthy", "faulty"), ("k", "tab:red")):
         o, a = orders[lab]
         plot_order_spectrum(o, a, [z_g * h for h in (1, 2, 3)], (None, 1.0), ax=ax, db=True, n_sidebands=3,
-                            order_range=(0.0, 3.5 * z_g), color=col, sideband_names=("", "gear-shaft"),
-                            title=f"{lab}: order spectrum of the {CHANNEL} signal, gear-shaft orders "
-                                  f"({cases[lab]['gear_revolutions']} gear revolutions; mesh order {z_g})")
+                            order_range=(0.0, 3.5 * z_g), color=col, sideband_names=("", "gear-shaft"), stems=True,
+                            title=f"{lab}: order spectrum of the gear's TSA ({CHANNEL}, "
+                                  f"{cases[lab]['gear_revolutions']} gear revolutions; mesh order {z_g})")
         ax.set_xlabel("gear-shaft order (cycles / gear revolution)")
     fig.suptitle(f"{preset}: healthy vs {what} ({case})", fontsize=10)
     figs.append(save_figure(fig, out / f"{preset}_order_spectra.png"))

@@ -32,7 +32,7 @@ def gms(preset: str = PresetOpt, stage: int = StageOpt,
     import numpy as np
 
     from .._io import write_csv
-    from ..mesh.stiffness import gms_cycle
+    from ..mesh.gms import gms_cycle
     from ..presets import get_preset, gms_options_for
 
     cfg = get_preset(preset, stage, **geometry.fields())

@@ -610,7 +610,7 @@ def jump_count(stage) -> int:
     """Jump cells of a stage's GMS over one mesh period (`gms_jump_cells` of the 512-point
     table the assembly uses): 0 for a smooth (helical) table."""
     from ..dynamics.modal import gms_jump_cells
-    from ..mesh.stiffness import gms_cycle
+    from ..mesh.gms import gms_cycle
 
     return len(gms_jump_cells(np.asarray(gms_cycle(stage.geometry, stage.gms, 512)[1])))
 

@@ -36,7 +36,8 @@ import numpy as np
 
 from .. import _checks
 from ..mesh.crowning import CrownedMesh, crowned_mesh, loaded_mesh
-from ..mesh.stiffness import default_n_pairs, gms_cycle, load_moments_cycle, n_slices_for, stiffness_table
+from ..mesh.gms import gms_cycle
+from ..mesh.stiffness import default_n_pairs, load_moments_cycle, n_slices_for, stiffness_table
 from .._interp import periodic_interp
 from .train import WHEEL_DOFS, RigConfig, TrainConfig
 

@@ -15,7 +15,7 @@ import numpy as np
 from .. import _checks
 from ..mesh.modulation import (PITCH_STREAM, Eccentricity, EccentricityForce, PitchErrorSpec, combine_excitations,
                                draw_pitch_deviations, pitch_excitation, stage_lookup)
-from ..mesh.stiffness import gms_cycle
+from ..mesh.gms import gms_cycle
 from ..random import check_seed, draw_keys
 from .assembly import mesh_vectors
 from .simulate import Simulator

@@ -77,9 +77,10 @@ import numpy as np
 
 from .. import _checks
 from .geometry import GearPair, GearPairConfig
+from .gms import gms_cycle
 from .profile import involute_point, tooth_profile
 from .stiffness import (GMSOptions, contact_radii, default_n_pairs, hertz_stiffness_per_width, load_moments,
-                        gms_cycle, mesh_stiffness, n_slices_for, paper_slices, single_pair_stiffness, slice_compliances,
+                        mesh_stiffness, n_slices_for, paper_slices, single_pair_stiffness, slice_compliances,
                         stiffness_table)
 
 __all__ = ["MissingTooth", "ToothBreakage", "FaceFault", "ToothDestruction", "RootCrack", "FAULT_TYPES",
