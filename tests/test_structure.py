@@ -152,3 +152,17 @@ def test_layers_import_one_way():
 def test_no_new_import_circles():
     found = _circles(EDGES)
     assert found == KNOWN_CIRCLES, (sorted(found - KNOWN_CIRCLES), sorted(KNOWN_CIRCLES - found))
+
+
+def test_public_api_resolves_and_holds_no_solver_internals():
+    """Every name of `gearjax.__all__` resolves (the lazy map and __all__ agree), the
+    user-facing types are there (faults, conventions, deviations, excitations), and the
+    solvers' internals are not (issue 38)."""
+    import gearjax
+
+    names = set(gearjax.__all__) - {"__version__"}
+    assert names == set(gearjax._API)
+    assert all(getattr(gearjax, n) is not None for n in sorted(names))
+    assert {"RootCrack", "FaceFault", "DeviationConventions", "ToothDeviations", "MeshExcitation",
+            "profile_errors_for"} <= names
+    assert not {"ModalETDRK4", "BatchedGMS", "fast_run_batch"} & names
