@@ -4,7 +4,7 @@ should, and the plotted data is in the stated units (shaft orders, dB re 1 g, dB
 The demo's own figures are checked in tests/test_cli.py::test_demo_fast."""
 import numpy as np
 import pytest
-from matplotlib.collections import PolyCollection, QuadMesh
+from matplotlib.collections import LineCollection, PolyCollection, QuadMesh
 
 from gearjax import signals as S
 from gearjax.plots import diagnostics as PD
@@ -54,6 +54,32 @@ def test_order_spectrum_db_marks_and_orders():
     assert "order" in ax.get_xlabel() and "dB re 1 g" in ax.get_ylabel()
     lo, hi = ax.get_ylim()
     assert hi > oy.max() and lo >= oy.max() - 80.0
+    # stems (a line spectrum): one stem per order in range, from the axis' floor to the value
+    ax = P.plot_order_spectrum(o, a, [20, 40, 60], (1.0, None), db=True, order_range=(0, 70), stems=True)
+    (tops,) = _curves(ax)
+    assert tops.get_linestyle() == "None" and tops.get_xdata()[np.argmax(tops.get_ydata())] == pytest.approx(20.0)
+    (stems,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+    seg = stems.get_segments()
+    assert len(seg) == len(tops.get_xdata()) == np.count_nonzero((o > 0) & (o <= 70))
+    assert all(sg[0, 1] == pytest.approx(ax.get_ylim()[0]) and sg[0, 0] == sg[1, 0] for sg in seg)
+
+
+def test_averaged_order_spectrum_keeps_tones_and_smooths_noise():
+    """Segments of 4 revolutions (Hann, 50 % overlap) of 64 revolutions: a 0.2 g tone at
+    order 16 keeps its amplitude at order 16 (resolution 1/4 order); the noise floor's
+    bin-to-bin scatter is far below the single-record spectrum's."""
+    rng = np.random.default_rng(1)
+    spr, n_rev = 128, 64
+    th = np.arange(spr * n_rev) / spr
+    x = 0.2 * np.sin(2 * np.pi * 16 * th) + rng.normal(0.0, 0.05, th.size)
+    o, a = P.averaged_order_spectrum(x, spr, 4)
+    assert o[1] == pytest.approx(0.25)
+    assert o[np.argmax(a)] == pytest.approx(16.0) and a.max() == pytest.approx(0.2, rel=0.03)
+    o1, a1 = S.order_spectrum(x, spr)
+    floor = lambda oo, aa: np.std(20 * np.log10(aa[(oo > 20) & (oo < 60)]))   # noqa: E731
+    assert floor(o, a) < 0.5 * floor(o1, a1)
+    with pytest.raises(ValueError, match="revs_per_segment"):
+        P.averaged_order_spectrum(x[:spr * 3], spr, 4)
 
 
 def test_psd_level_in_db_per_hz_and_mesh_marks():

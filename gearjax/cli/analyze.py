@@ -34,8 +34,7 @@ def _phm09(path: Path, plot: Optional[Path]) -> dict:
     if plot is not None:
         r = S.angular_resample(ds["input"].values, ds.attrs["fs_hz"], tach=ds["tach"].values,
                                pulses_per_rev=int(ds.attrs["pulses_per_rev"]), samples_per_rev=1024)
-        o, a = S.order_spectrum(r.x, 1024)
-        _plot(o, a, [8, 16, 24, 32, 40, 48], (1.0, 0.2), plot, f"{path.name}: input accelerometer",
+        _plot(r.x, 1024, [8, 16, 24, 32, 40, 48], (1.0, 0.2), plot, f"{path.name}: input accelerometer",
               ds["input"].values, float(ds.attrs["fs_hz"]), float(ds.attrs["measured_input_speed_hz"]))
         out["plot"] = str(plot)
     return out
@@ -81,33 +80,47 @@ def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, t
                 out[name]["indicators"] = per[0]
                 out[name]["indicators_per_draw"] = per
         if first is None:
-            first = (o, a)
+            first = r.x
     if plot is not None and first is not None:
-        _plot(first[0], first[1], mesh_orders, 1.0, plot, title, first_x, fs, speed_rps)
+        _plot(first, 512, mesh_orders, 1.0, plot, title, first_x, fs, speed_rps)
     return out
 
 
-def _plot(o, a, mesh_orders, spacing, path, title, x=None, fs=None, speed_rps=None):
-    """The order spectrum (input-shaft orders, dB re 1 g) with the mesh harmonics and their
-    shaft-order sidebands marked; with the signal x [g] at fs [Hz] and the input speed
-    [rps], below it its Welch PSD (dB/Hz) with the mesh frequencies and harmonics."""
+def _plot(x_angle, spr, mesh_orders, spacing, path, title, x=None, fs=None, speed_rps=None):
+    """The order spectrum (input-shaft orders, dB re 1 g) of the angle-domain signal x_angle
+    (spr samples per revolution) with the mesh harmonics and their shaft-order sidebands
+    marked (averaged over segments of a few revolutions when the record is long:
+    `averaged_order_spectrum`); with the signal x [g] at fs [Hz] and the input speed [rps],
+    below it its Welch PSD (dB/Hz) with the mesh frequencies and the first harmonics."""
+    import math
+
     from matplotlib.figure import Figure
 
     from .. import signals as S
     from .._io import save_figure
-    from ..plots.signals import plot_order_spectrum, plot_psd
+    from ..plots.signals import averaged_order_spectrum, plot_order_spectrum, plot_psd
 
+    n_rev = len(x_angle) // spr
+    step = min(np.atleast_1d(spacing))
+    revs = max(4, math.ceil(2.0 / step))           # resolution: half the finest sideband spacing
+    if n_rev >= 3 * revs:
+        o, a = averaged_order_spectrum(x_angle, spr, revs)
+        how = f"mean of {revs}-revolution segments (Hann) over {n_rev} revolutions"
+    else:
+        o, a = S.order_spectrum(x_angle, spr)
+        how = f"{n_rev} revolutions"
     psd = x is not None
     fig = Figure(figsize=(10, 7.5 if psd else 4.2), constrained_layout=True)
     axes = fig.subplots(2 if psd else 1, 1, squeeze=False)[:, 0]
     plot_order_spectrum(o, a, mesh_orders, spacing, ax=axes[0], order_range=(0, 1.3 * max(mesh_orders)),
-                        db=True, title=f"{title}: order spectrum", n_sidebands=2)
+                        db=True, title=f"{title}: order spectrum ({how})", n_sidebands=2)
     if psd:
         m = sorted(mesh_orders)
         base = [v for i, v in enumerate(m) if not any(np.isclose(v / u, round(v / u)) for u in m[:i])]
         f, p = S.welch_psd(np.asarray(x, np.float64), fs, nperseg=min(8192, len(x)))
-        plot_psd(f, p, ax=axes[1], mesh_hz=[b * speed_rps for b in base], n_harmonics=int(fs / 2 / (base[0] * speed_rps)),
-                 freq_range=(0.0, fs / 2), title=f"{title}: Welch PSD ({min(8192, len(x))} points)")
+        n_h = min(30, int(fs / 2 / (base[0] * speed_rps)))
+        plot_psd(f, p, ax=axes[1], mesh_hz=[b * speed_rps for b in base], n_harmonics=n_h, freq_range=(0.0, fs / 2),
+                 title=f"{title}: Welch PSD ({min(8192, len(x))} points; the first {n_h} mesh harmonics marked)")
     save_figure(fig, path)
 
 

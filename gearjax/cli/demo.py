@@ -114,7 +114,7 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
         plot_order_spectrum(o, a, [z_g * h for h in (1, 2, 3)], (None, 1.0), ax=ax, db=True, n_sidebands=3,
                             order_range=(0.0, 3.5 * z_g), color=col, sideband_names=("", "gear-shaft"), stems=True,
                             title=f"{lab}: order spectrum of the gear's TSA ({CHANNEL}, "
-                                  f"{cases[lab]['gear_revolutions']} gear revolutions; mesh order {z_g})")
+                                  f"{cases[lab]['gear_revolutions']} gear revolution(s); mesh order {z_g})")
         ax.set_xlabel("gear-shaft order (cycles / gear revolution)")
     fig.suptitle(f"{preset}: healthy vs {what} ({case})", fontsize=10)
     figs.append(save_figure(fig, out / f"{preset}_order_spectra.png"))

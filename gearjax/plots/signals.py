@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_signal", "plot_signal_comparison", "plot_order_spectrum", "plot_psd", "plot_spectrogram", "plot_overlay", "plot_rms_vs_speed"]
+__all__ = ["plot_signal", "plot_signal_comparison", "plot_order_spectrum", "averaged_order_spectrum", "plot_psd", "plot_spectrogram", "plot_overlay", "plot_rms_vs_speed"]
 
 MESH_COLOR = "tab:blue"
 OUTPUT_SB_COLOR = "tab:orange"
@@ -43,7 +43,7 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
                         n_sidebands: int = 3, order_range=None, log: bool = False, db: bool = False,
                         dynamic_range_db: float = 80.0, label: str | None = None, title: str | None = None,
                         units: str = "g", color: str = "k", sideband_names=("input-shaft", "output-shaft"),
-                        harmonic_labels: bool = True):
+                        harmonic_labels: bool = True, stems: bool = False):
     """Order spectrum with mesh harmonics and sideband families marked.
 
     ``mesh_orders``: orders of the mesh harmonics to mark (e.g. [16, 32, 48]), each
@@ -53,7 +53,8 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
     ``n_sidebands`` lines are drawn around every mesh harmonic (``sideband_names``:
     the two families' legend names). ``db``: amplitude in dB re 1 ``units`` (0-peak),
     the axis spanning ``dynamic_range_db`` below the highest peak in range; ``log``: a
-    log amplitude axis. Returns the Axes.
+    log amplitude axis. ``stems``: one stem per bin (a line spectrum, e.g. of a TSA:
+    integer orders only) instead of a curve. Returns the Axes.
     """
     o = np.asarray(orders, dtype=np.float64)
     a = np.asarray(amps, dtype=np.float64)
@@ -76,7 +77,6 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
         order_range = (0.0, mesh.max() + (n_sidebands + 2) * (sp_in or 1.0))
     y = _db(a) if db else a
     pos = o > 0 if db else np.ones(o.shape, bool)          # dB: the mean (order 0, removed) left out
-    ax.plot(o[pos], y[pos], color=color, lw=0.8, zorder=3, label=label)
     ax.set_xlim(*order_range)
     sel = (o >= order_range[0]) & (o <= order_range[1]) & (o > 0)
     if db and sel.any():
@@ -84,6 +84,12 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
         ax.set_ylim(max(float(np.min(y[sel])) - 5.0, top - dynamic_range_db), top + 8.0)
     elif log:
         ax.set_yscale("log")
+    if stems:                                              # a line spectrum: one stem per order
+        ax.vlines(o[pos & sel], ax.get_ylim()[0] if (db or log) else 0.0, y[pos & sel], color=color, lw=1.0,
+                  zorder=3)
+        ax.plot(o[pos & sel], y[pos & sel], ls="none", marker="o", ms=2.0, color=color, zorder=3, label=label)
+    else:
+        ax.plot(o[pos], y[pos], color=color, lw=0.8, zorder=3, label=label)
     if harmonic_labels:
         tr = ax.get_xaxis_transform()
         for m in mesh[(mesh >= order_range[0]) & (mesh <= order_range[1])]:
@@ -97,6 +103,25 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
         ax.set_title(title, fontsize=9)
     ax.legend(loc="best", fontsize="x-small", framealpha=0.9)
     return ax
+
+
+def averaged_order_spectrum(x_angle, samples_per_rev: int, revs_per_segment: int):
+    """(orders, amplitudes 0-peak): the order spectrum averaged over segments of
+    `revs_per_segment` whole revolutions (Hann window, 50 % overlap, mean power; a tone on
+    an integer order keeps its amplitude, the resolution is 1 / revs_per_segment orders):
+    Welch's method in the angle domain, so a long record is drawn as peaks over a smooth
+    floor, not as a wall of noise bins."""
+    a = np.asarray(x_angle, np.float64)
+    n = int(samples_per_rev) * int(revs_per_segment)
+    if a.size < n:
+        raise ValueError(f"x_angle holds {a.size / samples_per_rev:.3g} revolutions, fewer than revs_per_segment = "
+                         f"{revs_per_segment}")
+    w = np.hanning(n + 1)[:-1]                     # periodic Hann: integer orders on bins
+    starts = range(0, a.size - n + 1, n // 2)
+    p = np.mean([np.abs(np.fft.rfft((a[i:i + n] - a[i:i + n].mean()) * w)) ** 2 for i in starts], axis=0)
+    amp = np.sqrt(p) / np.sum(w)
+    amp[1:] *= 2.0
+    return np.fft.rfftfreq(n, 1.0 / samples_per_rev), amp
 
 
 def plot_psd(f_hz, psd, ax=None, *, mesh_hz=None, n_harmonics: int = 8, freq_range=None,
@@ -120,14 +145,16 @@ def plot_psd(f_hz, psd, ax=None, *, mesh_hz=None, n_harmonics: int = 8, freq_ran
     ax.plot(f / 1e3, y, color=color, lw=0.9, zorder=3, label=label)
     tr = ax.get_xaxis_transform()
     for s, m in enumerate(meshes):
+        last = -np.inf
         for h in range(1, n_harmonics + 1):
             if h * m > freq_range[1]:
                 break
             ax.axvline(h * m / 1e3, color=MESH_COLOR, lw=0.9, alpha=0.7, zorder=1,
                        label=(f"mesh frequency {m:.4g} Hz and harmonics" if h == 1 else None))
             name = ("f_m" if h == 1 else f"{h}f_m") + (f"{s + 1}" if len(meshes) > 1 else "")
-            if h > 5 and h % 5:
-                continue
+            if (h > 5 and h % 5) or h * m - last < 0.05 * (freq_range[1] - freq_range[0]):
+                continue                  # labels: the first five and every fifth, 5 % of the axis apart
+            last = h * m
             ax.text(h * m / 1e3, 0.99, name, transform=tr, ha="center", va="top", fontsize=7,
                     color=MESH_COLOR, bbox=dict(fc="white", ec="none", pad=0.5, alpha=0.8), zorder=4)
     ax.set_xlim(freq_range[0] / 1e3, freq_range[1] / 1e3)
@@ -141,7 +168,7 @@ def plot_psd(f_hz, psd, ax=None, *, mesh_hz=None, n_harmonics: int = 8, freq_ran
     ax.set_ylabel(f"PSD (dB re 1 {units}$^2$/Hz)")
     if title:
         ax.set_title(title, fontsize=9)
-    ax.legend(loc="lower left", fontsize="x-small", framealpha=0.9)
+    ax.legend(loc="lower center", fontsize="x-small", framealpha=0.9)
     return ax
 
 
@@ -290,11 +317,16 @@ def plot_signal(t, channels: dict, fs, title: str = "signal", *, mesh_orders=Non
         x = np.asarray(channels[first], np.float64)
         spr = 1 << int(np.ceil(np.log2(max(8 * max(mesh), fs / float(np.mean(sp)), 256))))
         r = S.angular_resample(x, fs, speed_hz=float(np.mean(sp)), samples_per_rev=spr, antialias=False)
-        o, a = S.order_spectrum(r.x, spr)
+        if r.n_rev >= 12:                          # a long record: mean over 4-revolution segments
+            o, a = averaged_order_spectrum(r.x, spr, 4)
+            how = f"mean of 4-revolution segments (Hann) over {r.n_rev} input-shaft revolutions"
+        else:
+            o, a = S.order_spectrum(r.x, spr)
+            how = f"{r.n_rev} input-shaft revolutions"
         ax = fig.add_subplot(grid[len(names), :])
         plot_order_spectrum(o, a, sorted({m * k for m in mesh for k in (1, 2, 3)}), 1.0, ax=ax, db=True,
                             n_sidebands=3, order_range=(0.0, 3.5 * mesh[0]), sideband_names=("input-shaft", ""),
-                            title=f"{first}: order spectrum ({r.n_rev} input-shaft revolutions)", units="g")
+                            title=f"{first}: order spectrum ({how})", units="g")
     fig.suptitle(title, fontsize=10)
     return fig
 
