@@ -6,6 +6,7 @@ import json
 import zipfile
 from pathlib import Path
 
+import equinox as eqx
 import jax
 import numpy as np
 import pytest
@@ -242,23 +243,32 @@ def test_demo_fast(tmp_path, capsys, monkeypatch):
     fault = parse_fault(demo_mod.DEMO_FAULT, st.geometry)
     assert out["fault"]["tooth"] == fault.tooth == 10 and out["fault"]["wheel"] == "gear"
     sim_f = Simulator(train, fs_hz=50_000.0, duration_s=0.06, faults=[fault])
-    sim_h = Simulator(train, fs_hz=50_000.0, duration_s=0.06, settle_s=out["simulation"]["settle_s"])
-    assert sim_h.settle_s == sim_f.settle_s == out["simulation"]["settle_s"]
+    assert out["simulation"]["settle_s"] == sim_f.settle_s
+    # healthy: the faulty simulator's compiled program on the healthy system, whose GMS
+    # table is the healthy one-cycle table repeated over the fault period (40 mesh cycles)
+    # and every other array the plain healthy assembly's (the plain healthy Simulator gives
+    # the same signal to 1e-8 of its peak, the table index's round-off: not compiled here)
+    plain = assemble(train)
+    healthy = demo_mod.healthy_system_like(train, sim_f.system)
+    assert healthy.meshes[0].n_periods == sim_f.system.meshes[0].n_periods == 40
+    np.testing.assert_array_equal(healthy.meshes[0].gms, np.tile(np.asarray(plain.meshes[0].gms), 40))
+    la = jax.tree_util.tree_leaves(eqx.tree_at(lambda s: s.meshes[0].gms, healthy, plain.meshes[0].gms))
+    lb = jax.tree_util.tree_leaves(plain)
+    assert len(la) == len(lb) and all(np.array_equal(a, b) for a, b in zip(la, lb))
+    sim_h = sim_f.with_system(healthy)
     np.testing.assert_allclose(out["simulation"]["natural_frequencies_hz"], sim_h.natural_frequencies_hz, rtol=REL)
+    f_plain, _ = natural_frequencies(plain.mass, plain.K_mean())
+    np.testing.assert_allclose(sim_h.natural_frequencies_hz, np.asarray(f_plain), rtol=1e-9)
     cases = out["simulation"]["cases"]
-    # healthy: the faulty simulator's compiled program on the healthy system, its GMS table
-    # repeated over the fault period: the plain healthy model to the table index's round-off
-    # (mod(tau, 40) x 512 against mod(tau, 1) x 512: 1e-8 of the signal's peak)
-    for label, sim, tol in (("healthy", sim_h, 1e-7), ("faulty", sim_f, REL)):
+    for label, sim in (("healthy", sim_h), ("faulty", sim_f)):
         r = sim.simulate(40.0, 10.0, spec=ProfileErrorSpec(grade=7), seed=0, draws=1)
         x = r.channels["vertical"][0]
         with np.load(tmp_path / "out" / f"khk_signal_{label}.npz") as z:
-            np.testing.assert_allclose(z["vertical"], x, rtol=tol, atol=tol * np.abs(x).max())
-        for ch, v in r.rms().items():
-            assert cases[label]["rms_g"][ch] == pytest.approx(v, rel=tol), (label, ch)
+            np.testing.assert_allclose(z["vertical"], x, rtol=REL, atol=REL * np.abs(x).max())
+        _same_rms(cases[label]["rms_g"], r.rms())
         ind = D.condition_indicators(x, 50_000.0, 40, speed_hz=40.0, shaft_ratio=0.5)
         for name, v in ind.items():
-            assert cases[label]["indicators"]["gear"][name] == pytest.approx(v, rel=100 * tol), (label, name)
+            assert cases[label]["indicators"]["gear"][name] == pytest.approx(v, rel=REL), (label, name)
     # the spall on the gear raises the difference signal's kurtosis (FM4) and FM0
     hi, fi = cases["healthy"]["indicators"]["gear"], cases["faulty"]["indicators"]["gear"]
     assert fi["fm4"] > hi["fm4"] + 1.0 and fi["fm0"] > hi["fm0"]
