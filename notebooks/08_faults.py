@@ -31,11 +31,16 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 import optax
+from IPython.display import display
 
 import gearjax  # noqa: F401
 from gearjax.dynamics.simulate import Simulator
 from gearjax.mesh import faults as F
 from gearjax.mesh.stiffness import GMSOptions
+from gearjax import diagnostics as D
+from gearjax.plots.diagnostics import plot_tsa_difference, rotate_revolution
+from gearjax.plots.gms import plot_gms_fault_zoom
+from gearjax.plots.signals import plot_signal_comparison
 from gearjax.presets import get_preset, get_train, gms_options_for
 
 from gearjax._notebook import FAST, save  # noqa: E402
@@ -61,25 +66,23 @@ faults = {k: F.parse_fault(v) for k, v in FAULTS.items()}
 # contact for eps_alpha = 1.61 mesh cycles. Elsewhere the GMS is the healthy one.
 
 # %%
-fig, axes = plt.subplots(len(faults), 1, figsize=(8, 9), sharex=True)
+def slug(name):
+    return "".join(c if c.isalnum() else "_" for c in name.split(" (")[0])
+
+
 gms = {}
-for ax, (name, f) in zip(axes, faults.items()):
+for name, f in faults.items():      # one figure per fault: the gear's revolution, and its first 3.5 mesh cycles
     fg = F.faulty_gms(cfg, [f], opts, n_per_mesh=256)
     gms[name] = fg
     tau, k, h = (np.asarray(a) for a in (fg.tau, fg.gms, fg.healthy))
-    sel = tau < 3.0
-    ax.plot(tau[sel], h[sel] / 1e6, color="0.6", label="healthy")
-    ax.plot(tau[sel], k[sel] / 1e6, "k", label="faulty")
-    ax.set_title(name, fontsize=9)
-    ax.set_ylabel("N/um")
+    fig = plot_gms_fault_zoom(tau, k, h, (0.0, 3.5), fault_label=name,
+                              title=f"{PRESET}: GMS with a {name} on gear tooth 0 ({FAULTS[name]}), and healthy")
+    save(fig, f"08_faulty_gms_{slug(name)}")
+    display(fig)
     changed = np.nonzero(np.abs(k - h) > 1e-6 * h)[0]
     print(f"{name:22s}: faulted mesh cycles [{tau[changed[0]]:.3f}, {tau[changed[-1]]:.3f}], "
           f"min GMS {k.min() / 1e6:6.1f} N/um (healthy {h.min() / 1e6:.1f}), period {fg.n_periods} meshes")
     assert fg.n_periods == 38 and changed[0] == 0 and tau[changed[-1]] < 1.62
-axes[0].legend(fontsize=7)
-axes[-1].set_xlabel("mesh cycle")
-fig.tight_layout()
-save(fig, "08_faulty_gms")
 assert float(np.min(np.asarray(gms["missing tooth"].gms))) > -1.0       # the lost pair cancels exactly
 
 # %% [markdown]
@@ -104,16 +107,42 @@ def kurtosis(x):
     return float(np.mean(x**4) / np.mean(x**2) ** 2)
 
 
-fig, axes = plt.subplots(len(sig), 1, figsize=(8, 10), sharex=True, sharey=True)
-for ax, (name, y) in zip(axes, sig.items()):
-    ax.plot(t * 1e3, y, lw=0.5)
-    ax.set_title(f"{name}: RMS {np.std(y):.0f} g, kurtosis {kurtosis(y):.1f}", fontsize=9)
-axes[-1].set_xlabel("time [ms]")
-fig.tight_layout()
-save(fig, "08_fault_signals")
+geo = train.stages[0].geometry
+z_p, z_g = int(geo.teeth_pinion), int(geo.teeth_gear)
+f_mesh = SPEED * z_p
+# gear tooth 0 engages at t = 0 and then once per gear revolution (z_g meshes)
+marks = np.arange(np.ceil(t[0] * f_mesh / z_g), np.floor(t[-1] * f_mesh / z_g) + 1) * z_g / f_mesh
+for name in faults:    # healthy beside each fault, one amplitude scale; their Welch PSDs overlaid
+    fig = plot_signal_comparison(t, {"healthy": sig["healthy"], name: sig[name]}, FS, mesh_hz=f_mesh,
+                                 marks={name: marks}, mark_label="gear tooth 0 engages",
+                                 title=f"{PRESET}: healthy vs {name} ({SPEED:g} rps, {LOAD:g} N m, vertical)")
+    save(fig, f"08_fault_signals_{slug(name)}")
+    display(fig)
 for name, y in sig.items():
     print(f"{name:22s} RMS {np.std(y):8.1f} g   kurtosis {kurtosis(y):6.1f}")
 assert kurtosis(sig["missing tooth"]) > 5 * kurtosis(sig["healthy"])
+
+# %% [markdown]
+# The TSA over one gear revolution (x: the gear's angle from tooth 0's engagement, so the
+# faulted tooth sits at 0 deg; shaded: its passage through the mesh) and the difference
+# signal (the TSA less its mesh harmonics and their first sidebands), healthy beside
+# faulty. In fast mode the record holds about one gear revolution, so the "average" is that
+# revolution; the full run averages several.
+
+# %%
+eps = float(geo.summary()["total_contact_ratio"])
+start = SPEED * t[0] * z_p / z_g                       # gear revolutions since tooth 0 engaged (t = 0)
+tsa, ind = {}, {}
+for name, y in sig.items():
+    ind[name] = D.condition_indicators(y, FS, z_g, speed_hz=SPEED, shaft_ratio=z_p / z_g)
+    tsa[name] = rotate_revolution(D.time_synchronous_average(y, FS, speed_hz=SPEED, shaft_ratio=z_p / z_g,
+                                                             samples_per_rev=ind[name]["samples_per_rev"]), start)
+for name in faults:
+    fig = plot_tsa_difference(tsa["healthy"], tsa[name], z_g, fault_tooth=0, contact_ratio=eps, wheel="gear",
+                              indicators=(ind["healthy"], ind[name]),
+                              title=f"{PRESET}: TSA and difference signal over one gear revolution, healthy vs {name}")
+    save(fig, f"08_fault_tsa_{slug(name)}")
+    display(fig)
 
 # %% [markdown]
 # ## The fault's signature: difference from the healthy signal
