@@ -35,6 +35,7 @@ from gearjax.mesh.deviations import ProfileErrorSpec, draw_profile_errors, ideal
 from gearjax.mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
 from gearjax.presets import get_preset
 from gearjax.mesh.tolerances import profile_tolerances
+from gearjax.plots.signals import plot_order_spectrum
 
 from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
@@ -161,6 +162,15 @@ F = np.abs(np.fft.rfft(force - force.mean())) / len(force) * 2
 orders_gear = np.fft.rfftfreq(len(force), d=1.0 / 64) * cfg.teeth_gear      # per gear revolution
 top = orders_gear[np.argsort(F)[::-1][:6]]
 print("largest excitation components at gear orders:", np.round(np.sort(top), 2))
+fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
+plot_order_spectrum(orders_gear, F, [cfg.teeth_gear * h for h in (1, 2, 3)], (cfg.teeth_gear / cfg.teeth_pinion, 1.0),
+                    ax=ax, n_sidebands=3, order_range=(0, 3.3 * cfg.teeth_gear), db=True, stems=True, units="N",
+                    sideband_names=("pinion-shaft", "gear-shaft"), color="tab:purple",
+                    title=f"excitation over the hunting period: line spectrum (one DIN7 draw; "
+                          f"{exc.hunting_period} meshes = one gear revolution)")
+ax.set_xlabel("gear-shaft order (cycles / gear revolution)")
+save(fig, "excitation_spectrum")
+plt.show()
 print(f"notebook time {time.time() - T0:.1f} s")
 
 # %% [markdown]
