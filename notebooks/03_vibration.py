@@ -35,6 +35,7 @@ import gearjax  # noqa: F401
 from gearjax.mesh.deviations import ProfileErrorSpec, DeviationConventions
 from gearjax.dynamics.assembly import modal_basis
 from gearjax.signals import welch_psd
+from gearjax.plots.signals import plot_psd
 from gearjax.dynamics.simulate import SimResult, Simulator
 from gearjax.presets import get_train, profile_errors_for
 from gearjax.random import draw_keys
@@ -135,14 +136,12 @@ plt.show()
 # %%
 f, p = welch_psd(din7.channels["vertical"][0], FS, nperseg=min(4096, din7.channels["vertical"].shape[-1]))
 fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
-ax.semilogy(f, p, "k", lw=0.8)
 f_mesh = SPEED * train.stages[0].geometry.teeth_pinion
-for h in range(1, int(FS / 2 / f_mesh) + 1):
-    ax.axvline(h * f_mesh, color="tab:blue", lw=0.8, alpha=0.6, label="mesh harmonics" if h == 1 else None)
-for i, fn in enumerate(f_hz[f_hz < FS / 2]):
-    ax.axvline(fn, color="tab:red", ls="--", lw=0.8, label="natural frequencies" if i == 0 else None)
-ax.set(xlabel="frequency [Hz]", ylabel="PSD [g$^2$/Hz]", title="DIN7 vertical acceleration: PSD", xlim=(0, FS / 2))
-ax.legend(fontsize="small")
+plot_psd(f, p, ax=ax, mesh_hz=f_mesh, n_harmonics=int(FS / 2 / f_mesh), freq_range=(0.0, FS / 2),
+         label="DIN7 vertical", title=f"DIN7 vertical acceleration: Welch PSD ({2 * (f.size - 1)} points)")
+for i, fn in enumerate(f_hz[f_hz < FS / 2]):     # plot_psd's frequency axis is in kHz
+    ax.axvline(fn / 1e3, color="tab:red", ls="--", lw=0.8, label="natural frequencies" if i == 0 else None)
+ax.legend(loc="lower center", fontsize="x-small", framealpha=0.9, ncol=3)
 save(fig, "psd_modes")
 plt.show()
 print(f"notebook time {time.time() - T0:.1f} s")
