@@ -50,7 +50,7 @@ import numpy as np
 import gearjax  # noqa: F401
 from gearjax import signals as S
 from gearjax.mesh.deviations import ProfileErrorSpec
-from gearjax.plots.signals import plot_order_spectrum
+from gearjax.plots.signals import averaged_order_spectrum, plot_order_spectrum
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
 
@@ -72,6 +72,18 @@ def output_order_spectrum(x, fs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
     r = S.angular_resample(x, fs, tach=tach, speed_hz=speed_hz, samples_per_rev=spr)
     o, a = S.order_spectrum(r.x, spr, normalise_to="output", ratio=ratio, window="hann")
     return o, a, r.n_rev
+
+
+def drawn_spectrum(x, fs, seg_revs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
+    """The spectrum drawn (output orders): a long record (>= 3 x seg_revs input revolutions)
+    averaged over seg_revs-revolution segments (`averaged_order_spectrum`: peaks over a
+    smooth floor, not a wall of noise bins), a short one as `output_order_spectrum`."""
+    r = S.angular_resample(x, fs, tach=tach, speed_hz=speed_hz, samples_per_rev=spr)
+    if r.n_rev < 3 * seg_revs:
+        o, a = S.order_spectrum(r.x, spr, normalise_to="output", ratio=ratio, window="hann")
+        return o, a, f"{r.n_rev} revolutions, Hann"
+    o, a = averaged_order_spectrum(r.x, spr, seg_revs)
+    return o * ratio, a, f"mean of {seg_revs}-revolution segments over {r.n_rev}"
 
 
 def band_limited(y):
@@ -105,10 +117,13 @@ print(f"background (median amplitude) {bg:.2e} g; mesh/background at orders 40, 
       + ", ".join(f"{v / bg:.1f}" for v in amp[:, 2]))
 assert amp[:, 2].max() > 2 * bg, "a mesh harmonic must stand out of the background"
 
+# drawn: the same spectrum, averaged over 4-input-revolution segments when the record is long (full mode)
+o_kd, a_kd, how_k = drawn_spectrum(band_limited(rk.channels["vertical"][0]), FS, 4,
+                                   speed_hz=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
 fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
-plot_order_spectrum(o_k, a_k, mesh_k, sideband_spacing=(ratio_k, 1.0), ax=ax, n_sidebands=3,
-                    order_range=(0, 130), log=True, label="simulated khk", color="m",
-                    title=f"khk simulated (DIN7, {SPEED:g} rps, 15 N m): order spectrum, output orders")
+plot_order_spectrum(o_kd, a_kd, mesh_k, sideband_spacing=(ratio_k, 1.0), ax=ax, n_sidebands=3,
+                    order_range=(0, 130), db=True, label="simulated khk", color="m",
+                    title=f"khk simulated (DIN7, {SPEED:g} rps, 15 N m): order spectrum, output orders ({how_k})")
 save(fig, "fig16_khk_spectrum")
 plt.show()
 
@@ -188,7 +203,7 @@ else:
     n = int(fs_m) if FAST else tach.size          # fast: 1 s of the 4 s record
     for ch in CH:
         o_m, a_m, nrev_m = output_order_spectrum(ds[ch].values[:n], fs_m, tach=tach[:n], ratio=5.0)
-        meas[ch] = (o_m, a_m)
+        meas[ch] = drawn_spectrum(ds[ch].values, fs_m, 10, tach=tach, ratio=5.0)   # drawn: the whole record, averaged
         a_m_mesh = S.mesh_harmonic_amplitudes(o_m, a_m, 40, 4, search_width=0.5)[1][:, 0]
         bg_m = np.median(a_m[(o_m > 5) & (o_m < 170)])
         print(f"measured {ch} ({rec.name}, {ds.attrs['measured_input_speed_hz']:.2f} Hz, {nrev_m} revolutions): "
@@ -199,13 +214,18 @@ else:
 
 fig, axs = plt.subplots(2, 1, figsize=(12, 8), sharex=True, constrained_layout=True)
 for ax, ch in zip(axs, CH):
-    if ch in meas:
-        ax.plot(meas[ch][0], meas[ch][1], "k", lw=0.7, label="measured (PHM09 helical 1, 30 Hz High)")
     plot_order_spectrum(*spec_p[ch], [40, 80, 120, 160], sideband_spacing=(5.0, 1.0), ax=ax, n_sidebands=2,
-                        order_range=(0, 175), log=True, label="simulated phm09_helical (calibrated)" if fit else
-                        "simulated phm09_helical", color="m",
+                        order_range=(0, 175), db=True, label="simulated phm09_helical (calibrated)" if fit else
+                        f"simulated phm09_helical ({nrev_p} revolutions, Hann)", color="m",
                         title=f"PHM09 helical gearbox, {ch} accelerometer: order spectrum, output orders")
-    ax.set_ylim(bottom=1e-5)
+    if ch in meas:         # overlaid in dB; the axis then spans 80 dB below the higher of the two
+        o_m, a_m, how_m = meas[ch]
+        db_m = 20 * np.log10(np.maximum(a_m, 1e-300))
+        ax.plot(o_m[o_m > 0], db_m[o_m > 0], "k", lw=0.7, zorder=2.5,
+                label=f"measured (PHM09 helical 1, 30 Hz High; {how_m})")
+        top = max(ax.get_ylim()[1] - 8.0, float(db_m[(o_m > 0) & (o_m <= 175)].max()))
+        ax.set_ylim(top - 80.0, top + 8.0)
+        ax.legend(loc="lower center", ncol=3, fontsize="x-small", framealpha=0.9)
 save(fig, "fig16_phm09_spectrum")
 plt.show()
 print(f"notebook time {time.time() - T0:.1f} s")
@@ -218,7 +238,8 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # spur rig, assumed PHM09 dimensions) and the measured gearbox — exactly the paper's caveat
 # ("discrepancies in the background line can be attributed to variations in the transmission
 # path and natural frequencies"). The paper plots a PSD; we plot the amplitude-correct
-# order spectrum (Hann window, g 0-peak), which has the same peaks on a different scale.
+# order spectrum (Hann window, dB re 1 g 0-peak; a long record
+# averaged over segments of whole revolutions), which has the same peaks on a different scale.
 # The measured spectrum also carries the idler mesh family (40 k) and components the model
 # does not have (bearings, motor, sensor mounting).
 #
