@@ -28,6 +28,7 @@ what dead runs left (creation folders, temporary files) before it starts.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -420,9 +421,10 @@ class StoreView:
             raise ValueError(f"{self.describe(k)}: {problem}")
         return y, v
 
-    def check(self, k: int, rec: Optional[dict], deep: bool = True) -> Optional[str]:
+    def check(self, k: int, rec: Optional[dict], deep: bool = True, sha=None) -> Optional[str]:
         """What is wrong with chunk k (None if nothing): its marker, file sizes, and if
-        deep its decoded data (shape, checksums, NaN exactly where not valid)."""
+        deep its decoded data (shape, checksums, NaN exactly where not valid) and its
+        files' SHA-256 (sha: the hash function, default `_file_sha`)."""
         a, b = self.bounds[k]
         if rec is None:
             return "not recorded (no marker)"
@@ -440,7 +442,7 @@ class StoreView:
                 return str(e).split(": ", 1)[1]
             for name, p in self.files(k).items():      # the encoded bytes (markers since the manifest)
                 want = rec.get("file_sha256", {}).get(name, "")
-                if want != "" and _file_sha(p) != want:
+                if want != "" and (sha or _file_sha)(p) != want:
                     return f"{name} chunk file {self.path.name}/{_rel(self.path, p)}: SHA-256 differs from its marker"
         return None
 
@@ -624,10 +626,11 @@ def _detail(path: Path, rel: str, man: dict, size: int) -> str:
     return f"{have} bytes, the manifest says {size}" if have != size else "content differs from the manifest (SHA-256)"
 
 
-def _findings(store: Path, reading: bool = False) -> list:
+def _findings(store: Path, reading: bool = False, sha=_file_sha) -> list:
     """[(file, problem)] of the store against its manifest (file None: the manifest
     itself). reading: only what the readers check this way (not the data chunks and
-    markers, which they check chunk by chunk, nor files the manifest does not list)."""
+    markers, which they check chunk by chunk, nor files the manifest does not list).
+    sha: the hash function (`check_store` shares one memo with its chunk checks)."""
     man, problem = _read_manifest(store)
     if man is None:
         return [(f"{META_DIR}/{MANIFEST}", problem)]
@@ -646,9 +649,9 @@ def _findings(store: Path, reading: bool = False) -> list:
                                  f"{', '.join(mine[:3])}{', ...' if len(mine) > 3 else ''})"))
     named = {r for r, _ in out}
     out += [(r, f"{_what(r)}: missing") for r in gone if r not in named]
-    for rel, (size, sha) in want.items():
+    for rel, (size, want_sha) in want.items():
         p = have.get(rel)
-        if p is not None and (p.stat().st_size != size or _file_sha(p) != sha):
+        if p is not None and (p.stat().st_size != size or sha(p) != want_sha):
             out.append((rel, f"{_what(rel)}: {_detail(p, rel, man, size)}"))
     if not reading:
         out += [(r, f"{_what(r)}: not in the manifest (not part of the store as it was completed)")
@@ -715,9 +718,10 @@ def check_store(store, option: str = "--verify") -> dict:
         problems.append(unreadable_array(store) or f"zarr metadata unreadable ({type(e).__name__})")
     recs = markers(store)
     good, bad = {}, {}
+    sha = functools.lru_cache(maxsize=None)(_file_sha)   # each file hashed once: by its chunk's check or the manifest's
     for k in [k for k in range(len(bounds)) if k in recs]:
         try:
-            problem = view.check(k, recs[k], deep=True) if view else "unreadable (the store's zarr metadata)"
+            problem = view.check(k, recs[k], deep=True, sha=sha) if view else "unreadable (the store's zarr metadata)"
         except Exception as e:                                 # noqa: BLE001 (a marker altered into nonsense)
             problem = f"marker unusable ({type(e).__name__})"
         if problem is None:
@@ -727,7 +731,7 @@ def check_store(store, option: str = "--verify") -> dict:
     pending = [k for k in range(len(bounds)) if k not in recs]
     recorded = (_meta(store) / "complete.json").is_file()
     if recorded or (_meta(store) / MANIFEST).exists():
-        for rel, m in _findings(store):
+        for rel, m in _findings(store, sha=sha):
             damaged.append(rel)
             if m:
                 problems.append(m)
