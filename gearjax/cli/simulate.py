@@ -215,7 +215,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                           **({"eccentricity_um": dataclasses.asdict(ecc)} if ecc is not None else {}),
                           **({"pitch": dataclasses.asdict(pitch)} if pitch is not None else {})})
     _report(res, preset, f"deviations {Path(deviations).name}" if deviations else f"grade {grade}", out, plot,
-            as_json, speed=speed)
+            as_json, speed=speed, train=sim.train)
 
 
 def _input_files(params, deviations, speed_profile) -> list:
@@ -324,7 +324,7 @@ def _modulation_options(ecc_um, ecc_p, ecc_g, phase, pitch_grade, fpt, resonance
     return ecc, pitch, chain
 
 
-def _report(res, preset, what, out, plot, as_json, extra=None, speed=None):
+def _report(res, preset, what, out, plot, as_json, extra=None, speed=None, train=None):
     rms = res.rms()
     summary = {"preset": preset, "speed_rps": res.speed_rps, "load_nm": res.load_nm, "fs_hz": res.fs_hz,
                "duration_s": len(res.t) / res.fs_hz, **{k: v for k, v in res.meta.items()},
@@ -333,7 +333,7 @@ def _report(res, preset, what, out, plot, as_json, extra=None, speed=None):
         res.save(out)
         summary["out"] = str(out)
     if plot is not None:
-        _plot(res, preset, what, plot, speed)
+        _plot(res, train, preset, what, plot, speed)
         summary["plot"] = str(plot)
     if as_json:
         echo_json(summary)
@@ -342,17 +342,16 @@ def _report(res, preset, what, out, plot, as_json, extra=None, speed=None):
                    + ", ".join(f"{k} {v:.4g} {_unit(k)}" for k, v in rms.items()))
 
 
-def _plot(res, preset, what, path, speed=None):
+def _plot(res, train, preset, what, path, speed=None):
     """The first draw's figure (`gearjax.plots.signals.plot_signal`): per channel the signal
     and its Welch PSD with the mesh frequency marked (a spectrogram with the mesh-order
-    tracks when the speed varies), and the order spectrum of the first acceleration."""
+    tracks when the speed varies), and the order spectrum of the first acceleration; the
+    mesh orders from `train`, the one simulated."""
     import numpy as np
 
     from .._io import save_figure
     from ..plots.signals import plot_signal
-    from ..presets import get_train
 
-    train = get_train(preset, **(res.meta.get("geometry_overrides") or {}))
     mesh = [1.0 * train.stages[0].geometry.teeth_pinion]
     if len(train.stages) == 2:
         g = train.stages[0].geometry
@@ -484,4 +483,4 @@ def _simulate_fit(params, preset, speed_rps, load_nm, load_label, draws, seed, o
     model = calibrated_model(str(params), preset)
     res = model.simulate(speed_rps, load_nm=load_nm, load_label=load_label, draws=draws, seed=seed)
     _report(res, preset, "calibrated", out, plot, as_json,
-            extra={"params": str(params), "load_label": load_label})
+            extra={"params": str(params), "load_label": load_label}, train=model.simulator.train)
