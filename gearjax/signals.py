@@ -34,7 +34,7 @@ from ._interp import rfft_power_weights
 
 __all__ = [
     "rms", "rms_jnp", "welch_psd", "decimate", "tach_edges", "AngularSignal",
-    "angular_resample", "order_spectrum", "order_amplitudes_jnp",
+    "angular_resample", "order_spectrum", "averaged_order_spectrum", "order_amplitudes_jnp",
     "mesh_harmonic_amplitudes", "tsa", "regular_signal", "difference_signal",
     "kurtosis", "crest_factor", "fm0", "fm4",
 ]
@@ -339,6 +339,26 @@ def order_spectrum(x_angle, samples_per_rev: int, normalise_to: str = "input", r
     if n % 2 == 0:
         amp[-1] /= 2.0
     orders = np.fft.rfftfreq(n, 1.0 / spr) * scale
+    return orders, amp
+
+
+def averaged_order_spectrum(x_angle, samples_per_rev: int, revs_per_segment: int):
+    """(orders, amplitudes 0-peak) of an angle-domain signal averaged over segments of
+    ``revs_per_segment`` whole revolutions: Welch's method in the angle domain
+    (``scipy.signal.welch``: Hann, 50 % overlap, mean power of the mean-removed segments),
+    so a long record shows its lines over a smooth floor instead of a wall of noise bins.
+    A tone on an integer order keeps its amplitude (the convention of `order_spectrum`);
+    the resolution is 1 / revs_per_segment orders. Welch (1967); Brandt (2011) s. 9.3."""
+    spr = _positive_int(samples_per_rev, "samples_per_rev", 2)
+    revs = _positive_int(revs_per_segment, "revs_per_segment", 1)
+    a = _as_1d(x_angle, "x_angle")
+    n = spr * revs
+    if a.size < n:
+        raise ValueError(f"x_angle holds {a.size / spr:.3g} revolutions, fewer than revs_per_segment = {revs}")
+    orders, p = signal.welch(a, fs=spr, window="hann", nperseg=n, noverlap=n // 2, detrend="constant",
+                             scaling="spectrum")
+    amp = np.sqrt(p)                        # one-sided power per bin: interior bins hold 2 |X|^2 / S^2
+    amp[1:-1 if n % 2 == 0 else None] *= np.sqrt(2.0)
     return orders, amp
 
 

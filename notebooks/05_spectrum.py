@@ -50,7 +50,7 @@ import numpy as np
 import gearjax  # noqa: F401
 from gearjax import signals as S
 from gearjax.mesh.deviations import ProfileErrorSpec
-from gearjax.plots.signals import averaged_order_spectrum, plot_order_spectrum
+from gearjax.plots.signals import plot_order_spectrum
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
 
@@ -82,7 +82,7 @@ def drawn_spectrum(x, fs, seg_revs, speed_hz=None, tach=None, ratio=1.0, spr=SPR
     if r.n_rev < 3 * seg_revs:
         o, a = S.order_spectrum(r.x, spr, normalise_to="output", ratio=ratio, window="hann")
         return o, a, f"{r.n_rev} revolutions, Hann"
-    o, a = averaged_order_spectrum(r.x, spr, seg_revs)
+    o, a = S.averaged_order_spectrum(r.x, spr, seg_revs)
     return o * ratio, a, f"mean of {seg_revs}-revolution segments over {r.n_rev}"
 
 

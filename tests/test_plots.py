@@ -72,14 +72,14 @@ def test_averaged_order_spectrum_keeps_tones_and_smooths_noise():
     spr, n_rev = 128, 64
     th = np.arange(spr * n_rev) / spr
     x = 0.2 * np.sin(2 * np.pi * 16 * th) + rng.normal(0.0, 0.05, th.size)
-    o, a = P.averaged_order_spectrum(x, spr, 4)
+    o, a = S.averaged_order_spectrum(x, spr, 4)
     assert o[1] == pytest.approx(0.25)
     assert o[np.argmax(a)] == pytest.approx(16.0) and a.max() == pytest.approx(0.2, rel=0.03)
     o1, a1 = S.order_spectrum(x, spr)
     floor = lambda oo, aa: np.std(20 * np.log10(aa[(oo > 20) & (oo < 60)]))   # noqa: E731
     assert floor(o, a) < 0.5 * floor(o1, a1)
     with pytest.raises(ValueError, match="revs_per_segment"):
-        P.averaged_order_spectrum(x[:spr * 3], spr, 4)
+        S.averaged_order_spectrum(x[:spr * 3], spr, 4)
 
 
 def test_psd_level_in_db_per_hz_and_mesh_marks():

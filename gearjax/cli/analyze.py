@@ -90,7 +90,7 @@ def _plot(x_angle, spr, mesh_orders, spacing, path, title, x=None, fs=None, spee
     """The order spectrum (input-shaft orders, dB re 1 g) of the angle-domain signal x_angle
     (spr samples per revolution) with the mesh harmonics and their shaft-order sidebands
     marked (averaged over segments of a few revolutions when the record is long:
-    `averaged_order_spectrum`); with the signal x [g] at fs [Hz] and the input speed [rps],
+    `gearjax.signals.averaged_order_spectrum`); with the signal x [g] at fs [Hz] and the input speed [rps],
     below it its Welch PSD (dB/Hz) with the mesh frequencies and the first harmonics."""
     import math
 
@@ -98,13 +98,13 @@ def _plot(x_angle, spr, mesh_orders, spacing, path, title, x=None, fs=None, spee
 
     from .. import signals as S
     from .._io import save_figure
-    from ..plots.signals import averaged_order_spectrum, plot_order_spectrum, plot_psd
+    from ..plots.signals import plot_order_spectrum, plot_psd
 
     n_rev = len(x_angle) // spr
     step = min(np.atleast_1d(spacing))
     revs = max(4, math.ceil(2.0 / step))           # resolution: half the finest sideband spacing
     if n_rev >= 3 * revs:
-        o, a = averaged_order_spectrum(x_angle, spr, revs)
+        o, a = S.averaged_order_spectrum(x_angle, spr, revs)
         how = f"mean of {revs}-revolution segments (Hann) over {n_rev} revolutions"
     else:
         o, a = S.order_spectrum(x_angle, spr)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["plot_signal", "plot_signal_comparison", "plot_order_spectrum", "averaged_order_spectrum", "plot_psd", "plot_spectrogram", "plot_overlay", "plot_rms_vs_speed"]
+__all__ = ["plot_signal", "plot_signal_comparison", "plot_order_spectrum", "plot_psd", "plot_spectrogram", "plot_overlay", "plot_rms_vs_speed"]
 
 MESH_COLOR = "tab:blue"
 OUTPUT_SB_COLOR = "tab:orange"
@@ -103,25 +103,6 @@ def plot_order_spectrum(orders, amps, mesh_orders, sideband_spacing=(1.0, 0.2), 
         ax.set_title(title, fontsize=9)
     ax.legend(loc="best", fontsize="x-small", framealpha=0.9)
     return ax
-
-
-def averaged_order_spectrum(x_angle, samples_per_rev: int, revs_per_segment: int):
-    """(orders, amplitudes 0-peak): the order spectrum averaged over segments of
-    `revs_per_segment` whole revolutions (Hann window, 50 % overlap, mean power; a tone on
-    an integer order keeps its amplitude, the resolution is 1 / revs_per_segment orders):
-    Welch's method in the angle domain, so a long record is drawn as peaks over a smooth
-    floor, not as a wall of noise bins."""
-    a = np.asarray(x_angle, np.float64)
-    n = int(samples_per_rev) * int(revs_per_segment)
-    if a.size < n:
-        raise ValueError(f"x_angle holds {a.size / samples_per_rev:.3g} revolutions, fewer than revs_per_segment = "
-                         f"{revs_per_segment}")
-    w = np.hanning(n + 1)[:-1]                     # periodic Hann: integer orders on bins
-    starts = range(0, a.size - n + 1, n // 2)
-    p = np.mean([np.abs(np.fft.rfft((a[i:i + n] - a[i:i + n].mean()) * w)) ** 2 for i in starts], axis=0)
-    amp = np.sqrt(p) / np.sum(w)
-    amp[1:] *= 2.0
-    return np.fft.rfftfreq(n, 1.0 / samples_per_rev), amp
 
 
 def plot_psd(f_hz, psd, ax=None, *, mesh_hz=None, n_harmonics: int = 8, freq_range=None,
@@ -318,7 +299,7 @@ def plot_signal(t, channels: dict, fs, title: str = "signal", *, mesh_orders=Non
         spr = 1 << int(np.ceil(np.log2(max(8 * max(mesh), fs / float(np.mean(sp)), 256))))
         r = S.angular_resample(x, fs, speed_hz=float(np.mean(sp)), samples_per_rev=spr, antialias=False)
         if r.n_rev >= 12:                          # a long record: mean over 4-revolution segments
-            o, a = averaged_order_spectrum(r.x, spr, 4)
+            o, a = S.averaged_order_spectrum(r.x, spr, 4)
             how = f"mean of 4-revolution segments (Hann) over {r.n_rev} input-shaft revolutions"
         else:
             o, a = S.order_spectrum(r.x, spr)
