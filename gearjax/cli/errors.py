@@ -55,9 +55,8 @@ def errors(preset: str = PresetOpt, stage: int = StageOpt,
     import numpy as np
 
     from ..mesh.deviations import ProfileErrorSpec, draw_profile_errors
-    from ..presets import deviation_conventions_for
     from ..mesh.excitation import force_over_hunting_period, mesh_excitation, per_slice_error_map
-    from ..presets import get_preset, gms_options_for
+    from ..presets import deviation_conventions_for, get_preset, gms_options_for
 
     check_outputs([("--plot", plot, "figure")])
     check_seed(seed)

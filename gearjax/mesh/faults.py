@@ -67,7 +67,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import types
 from typing import Optional, Sequence
 
 import equinox as eqx
@@ -104,9 +103,13 @@ def _fraction_pair(obj, lo_name="start", hi_name="end"):
     object.__setattr__(obj, hi_name, hi)
 
 
+def _check_tooth(wheel: str, tooth, cfg: GearPairConfig):
+    z = cfg.teeth_pinion if wheel == "pinion" else cfg.teeth_gear
+    _checks.integer("tooth", tooth, 0, z - 1, note=f"the {wheel} has {z} teeth, numbered from 0")
+
+
 def _check_tooth_against(f, cfg: GearPairConfig):
-    z = cfg.teeth_pinion if f.wheel == "pinion" else cfg.teeth_gear
-    _checks.integer("tooth", f.tooth, 0, z - 1, note=f"the {f.wheel} has {z} teeth, numbered from 0")
+    _check_tooth(f.wheel, f.tooth, cfg)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -403,7 +406,7 @@ def parse_fault(spec: str, geometry: Optional[GearPairConfig] = None):
     if geometry is not None and "tooth" in kw:
         wheel = kw.get("wheel", next(f.default for f in dataclasses.fields(cls) if f.name == "wheel"))
         if wheel in WHEELS:
-            _check_tooth_against(types.SimpleNamespace(wheel=wheel, tooth=kw["tooth"]), geometry)
+            _check_tooth(wheel, kw["tooth"], geometry)
     return cls(**kw)
 
 
