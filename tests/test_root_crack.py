@@ -170,36 +170,23 @@ def _setup(which):
         h_q = jnp.interp(prof.x_base, prof.x, prof.y) - q * jnp.sin(v)
         g_c = prof.x_base + q * jnp.cos(v)
 
-        def thick(x):
-            y = jnp.interp(x, prof.x, prof.y)
+        def thick(x, y):
             return y + jnp.where((x >= prof.x_base) & (x <= g_c), jnp.minimum(y, h_q), y)
         terms = slice_compliances(pair, which, r_c, opts.load_angle, thickness=thick, split=g_c)
         return total, {k: terms[k] for k in TERMS}
     return pair, opts, np.asarray(r_c), healthy, production, _Tooth(pair, which, opts.load_angle)
 
 
-# Achieved (9 contact positions x (9 crack cases on the gear, 3 on the pinion, and the
-# healthy tooth)): the production against quad of the exact outline, worst |relative|
-# difference per term (docs/faults.md, "Root crack: an independent check"):
-#                          bending   shear/axial
-#   gear, below the relief  2.2e-5     1.2e-5      (x_c < x_tip - L: 7 of the 9 positions)
-#   gear, on the relief     6.3e-5     3.8e-4      (lam = 0, 1/8: the gear's tip)
-#   pinion, below           3.8e-4     1.1e-4
-#   pinion, on the relief   2.2e-4     1.5e-4
-# Not the 1e-6 issue 37 asked for, and the tolerances are not loosened to it: they are the
-# achieved figures x 1.6-2, rounded up. The production integrates, along the tooth axis
-# x, a 208-point piecewise-linear outline (profile.N_FILLET = 48 points on the fillet,
-# N_INVOLUTE = 160 t^1.5-spaced on the involute, sparse at the tip where the relief bends
-# the flank by 0.54 mm over 1 mm) with 32-point Gauss-Legendre panels that each span many
-# of its kinks, and the fillet meets the root circle with a vertical tangent (y - y_root ~
-# sqrt(x - x_root)), which neither the linear pieces nor Gauss-Legendre in x resolve. Both
-# parts count: against quad of that same piecewise-linear outline the production is
-# within 3.1e-6 (gear below the relief) .. 1.0e-4 (gear tip; pinion, whose fillet is 2.4 mm
-# tall against the gear's 0.4 mm), and the sampling itself gives 5e-6 .. 3.3e-4.
-TOL = {("gear", "flank"): {"bending": 4e-5, "shear": 2e-5, "axial": 2e-5},
-       ("gear", "relief"): {"bending": 1.2e-4, "shear": 7e-4, "axial": 7e-4},
-       ("pinion", "flank"): {"bending": 7e-4, "shear": 2e-4, "axial": 2e-4},
-       ("pinion", "relief"): {"bending": 4e-4, "shear": 3e-4, "axial": 3e-4}}
+# Achieved (9 contact positions x (9 crack cases on the gear, 3 on the pinion, the 1e-6 mm
+# crack and the healthy tooth)): the production against quad of the exact outline, worst
+# |relative| difference per term, 2.0e-15 .. 1.9e-14 (gear and pinion, below and on the
+# relief; docs/faults.md, "Root crack: an independent check"). The production integrates in
+# the outline's own parameters (`gearjax.mesh.profile.fillet_nodes`, `flank_nodes`), on
+# panels split at the base circle, the relief's edge and the crack tip, as quad does here.
+# The assertion is 1e-6, the floor of what a test may assert (other CPUs round
+# differently), not the achieved figure. (Before: the production integrated along x a
+# 208-point piecewise-linear outline, 1.2e-5 .. 3.8e-4 off.)
+TOL = 1e-6
 
 
 def _zone(tooth, r_c):
@@ -231,7 +218,7 @@ def test_cracked_section_against_independent_quadrature(which):
             for k in TERMS:
                 e = abs(prod[k][j] / ref[k] - 1.0)
                 worst[(zones[j], k)] = max(worst.get((zones[j], k), 0.0), e)
-                assert e < TOL[which, zones[j]][k], (which, q_mm, v_deg, j, k, prod[k][j], ref[k])
+                assert e < TOL, (which, zones[j], q_mm, v_deg, j, k, prod[k][j], ref[k])
             # faults.py's own section: the same total as the section written here, to the
             # production quadrature's round-off (the same panels, the same nodes)
             np.testing.assert_allclose(total[j], sum(prod[k][j] for k in TERMS), rtol=1e-9)
@@ -249,9 +236,9 @@ def test_crack_compliance_grows_monotonically_with_depth():
                     for q in depths])
     assert np.all(np.diff(prod, axis=0) > 0) and np.all(np.diff(ref, axis=0) > 0)
     # the growth from 0.25 mm to 2.5 mm at 45 deg: 38-59 % of the 0.25 mm compliance; the
-    # two agree within 2.8e-5 of it (at the tip, 5e-6..9e-6 elsewhere): 2x, rounded up
+    # two agree to round-off (the terms above: 1e-14): asserted at the 1e-6 floor
     grow_p, grow_r = prod[-1] - prod[0], ref[-1] - ref[0]
-    np.testing.assert_allclose(grow_p, grow_r, rtol=6e-5)
+    np.testing.assert_allclose(grow_p, grow_r, rtol=1e-6)
 
 
 @pytest.mark.parametrize("which", ["gear", "pinion"])

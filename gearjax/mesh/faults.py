@@ -727,15 +727,15 @@ def fault_tables(pair: GearPair, faults: Sequence, which: str, options: GMSOptio
                     line = ys + (ye - ys) * (x - xs) / (xe - xs)
                     return jnp.where((x > xs) & (x < xe), line, jnp.inf)
 
-            def y_front(x, cut_y=cut_y):
-                y = jnp.interp(x, prof.x, prof.y)
+            def y_front(x, y, cut_y=cut_y):
+                """The loaded flank's half-thickness at x [m], y the healthy one there."""
                 return jnp.minimum(y, cut_y(x))
 
             rec_frac = (jnp.ones((n_strips, 1)) if f.band_mm is None else
                         _strip_overlap(z_lo, z_hi, f.band_mm[0] * 1e-3, f.band_mm[1] * 1e-3)[:, None])
             # recess depth at the contact along the flank's inward normal (the line of action)
             y_h = jnp.interp(x_c, prof.x, prof.y)
-            d_y = jnp.maximum(y_h - y_front(x_c), 0.0)
+            d_y = jnp.maximum(y_h - y_front(x_c, y_h), 0.0)
             phi = jnp.arctan(-jnp.gradient(y_h, x_c))        # the flank's angle to the tooth axis
             if f.kind == "spall":
                 d_n = _normal_gap_circle(x_c, y_h, phi, xm, ym, R, d_y)
@@ -759,20 +759,18 @@ def fault_tables(pair: GearPair, faults: Sequence, which: str, options: GMSOptio
     width = None if beam_cut is None else (lambda x: 1.0 - beam_cut(x) / W)
 
     def comp_for(q, v, recessed):
-        yf = y_front if (recessed and y_front is not None) else (lambda x: jnp.interp(x, prof.x, prof.y))
+        yf = y_front if (recessed and y_front is not None) else (lambda x, y: y)
         if q is None:
             if not recessed or y_front is None:
                 return _compliance(pair, which, r_c, options, width=width)
-            return _compliance(pair, which, r_c, options, thickness=lambda x: jnp.interp(x, prof.x, prof.y) + yf(x),
-                               width=width)
+            return _compliance(pair, which, r_c, options, thickness=lambda x, y: y + yf(x, y), width=width)
         h_q = h_c - q * jnp.sin(v)
         g_c = x_b + q * jnp.cos(v)
 
-        def thick(x):
-            y = jnp.interp(x, prof.x, prof.y)
+        def thick(x, y):
             # cracked between the crack's start (the base circle) and its tip's height only:
             # below x_b (the fillet) the loaded side is intact, so depth -> 0 is the healthy tooth
-            front = jnp.where((x >= x_b) & (x <= g_c), jnp.minimum(yf(x), h_q), yf(x))
+            front = jnp.where((x >= x_b) & (x <= g_c), jnp.minimum(yf(x, y), h_q), yf(x, y))
             return y + front
         return _compliance(pair, which, r_c, options, thickness=thick, split=g_c, width=width)
 
@@ -784,11 +782,11 @@ def fault_tables(pair: GearPair, faults: Sequence, which: str, options: GMSOptio
         c0 = jax.vmap(lambda q: comp_for(q, v, False))(qs)
         c1 = jax.vmap(lambda q: comp_for(q, v, True))(qs) if y_front is not None else c0
     if bgu_edges is not None:
-        def thick(x):
-            return jnp.interp(x, prof.x, prof.y) + y_front(x)
+        def thick(x, y):
+            return y + y_front(x, y)
 
-        def centroid(x):
-            return 0.5 * (y_front(x) - jnp.interp(x, prof.x, prof.y))
+        def centroid(x, y):
+            return 0.5 * (y_front(x, y) - y)
         cut = _cut_edges(pair, which, bgu_edges[0], bgu_edges[1], options, n_f)
         c1 = jnp.broadcast_to(_through_bgu_compliance(pair, which, options, cut, thick, centroid), (n_strips, n_f))
     if beam_cut is not None:

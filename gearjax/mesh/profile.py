@@ -23,7 +23,8 @@ import jax.numpy as jnp
 
 from .geometry import GearPair
 
-__all__ = ["ToothProfile", "tooth_profile", "involute_point", "N_FILLET", "N_INVOLUTE"]
+__all__ = ["ToothProfile", "tooth_profile", "involute_point", "fillet_nodes", "flank_nodes", "roll_at",
+           "N_FILLET", "N_INVOLUTE"]
 
 N_FILLET = 48
 N_INVOLUTE = 160
@@ -40,6 +41,11 @@ class ToothProfile(eqx.Module):
     x_root: x of the root-chord (fillet meets the root circle), the integration start.
     x_base: x where the flank leaves the fillet (involute start).
     theta_f: half angle of the tooth at the root circle [rad] (Sainsot's theta_f).
+    The outline's own parameters (the exact outline, for the quadratures of
+    `gearjax.mesh.stiffness.slice_compliances`): the fillet arc, centre (cx, cy) [m], radius
+    rho [m], from angle a_root to a_base [rad] (a_root = a_base: no fillet); the involute
+    from roll distance s0 [m] (0 with a fillet) to s_tip, its sampled (x_inv, s_inv) the
+    starting guess of `roll_at`.
     """
 
     x: jnp.ndarray
@@ -52,6 +58,15 @@ class ToothProfile(eqx.Module):
     r_root: jnp.ndarray
     r_base: jnp.ndarray
     psi_b: jnp.ndarray
+    cx: jnp.ndarray
+    cy: jnp.ndarray
+    rho: jnp.ndarray
+    a_root: jnp.ndarray
+    a_base: jnp.ndarray
+    s0: jnp.ndarray
+    s_tip: jnp.ndarray
+    x_inv: jnp.ndarray
+    s_inv: jnp.ndarray
 
 
 def involute_point(pair: GearPair, which: str, s):
@@ -67,15 +82,15 @@ def involute_point(pair: GearPair, which: str, s):
     return r * jnp.cos(psi), r * jnp.sin(psi), alpha_r, psi
 
 
-def relief_depth(pair: GearPair, x, y):
-    """Half-thickness removed at the tip [m] for the sampled unrelieved outline (x, y).
+def relief_depth(pair: GearPair, y_edge, y_tip):
+    """Half-thickness removed at the tip [m], y_edge and y_tip the unrelieved outline's
+    half-thickness at the relief's edge (x_tip - L) and at the tip [m].
 
     "removal" convention: the configured depth itself. "bgu" convention (the group's
     public model): the relieved tip half-thickness is y(x_tip - L) - depth, i.e. the depth
     is measured from the edge of the relief, so the removal is depth - (y_edge - y_tip).
     """
-    y_edge = jnp.interp(x[-1] - pair.relief_length, x, y)
-    bgu = pair.relief_depth - (y_edge - y[-1])
+    bgu = pair.relief_depth - (y_edge - y_tip)
     return jnp.where(pair.relief_bgu > 0.5, bgu, pair.relief_depth)
 
 
@@ -125,9 +140,48 @@ def tooth_profile(pair: GearPair, which: str) -> ToothProfile:
     x = jnp.where(has_fillet, jnp.concatenate([xf, xi]), jnp.concatenate([xl, xi_nf]))
     y = jnp.where(has_fillet, jnp.concatenate([yf, yi]), jnp.concatenate([yl, yi_nf]))
     x_tip = x[-1]
-    depth = relief_depth(pair, x, y)
-    y = y - relief(pair, x, x_tip, depth)
     theta_f = jnp.where(has_fillet, gam, psi_rf)
     x_base = jnp.where(has_fillet, B[0], x[0])
-    return ToothProfile(x=x, y=y, x_root=x[0], x_base=x_base, x_tip=x_tip, relief_depth=depth, theta_f=theta_f,
-                        r_root=rf, r_base=rb, psi_b=psi_b)
+    prof = ToothProfile(x=x, y=y, x_root=x[0], x_base=x_base, x_tip=x_tip, relief_depth=jnp.zeros(()),
+                        theta_f=theta_f, r_root=rf, r_base=rb, psi_b=psi_b, cx=C[0], cy=C[1], rho=rho, a_root=ang_T,
+                        a_base=jnp.where(has_fillet, ang_B, ang_T), s0=s0, s_tip=s_tip, x_inv=xi, s_inv=s_inv)
+    # the relief's depth from the exact outline at its edge (the involute there)
+    y_edge = involute_point(pair, which, roll_at(pair, which, prof, x_tip - pair.relief_length))[1]
+    depth = relief_depth(pair, y_edge, y[-1])
+    return eqx.tree_at(lambda p: (p.y, p.relief_depth), prof, (y - relief(pair, x, x_tip, depth), depth))
+
+
+def fillet_nodes(prof: ToothProfile, a):
+    """The root fillet at arc angle a [rad]: tooth-frame (x, y) [m] and dx/da [m/rad] (the
+    circle of centre (cx, cy), radius rho; smooth in a, where y(x) is not at the root)."""
+    x = prof.cx + prof.rho * jnp.cos(a)
+    y = prof.cy + prof.rho * jnp.sin(a)
+    return x, y, -prof.rho * jnp.sin(a)
+
+
+def flank_nodes(pair: GearPair, which: str, prof: ToothProfile, s):
+    """The flank at roll distance s [m]: tooth-frame x, half-thickness y with the tip
+    relief, and dx/ds (dr/ds = s / r, dpsi/ds = -s^2 / (r_b r^2)); smooth in s, where y(x)
+    is not at the base circle (x - x_b ~ s^2)."""
+    rb = prof.r_base
+    x, y, _, psi = involute_point(pair, which, s)
+    r = jnp.sqrt(rb**2 + s**2)
+    dx = s / r * jnp.cos(psi) + jnp.sin(psi) * s**2 / (rb * r)
+    return x, y - relief(pair, x, prof.x_tip, prof.relief_depth), dx
+
+
+def roll_at(pair: GearPair, which: str, prof: ToothProfile, x, iterations: int = 4):
+    """Roll distance s [m] of the involute point at tooth-frame height x [m] (clipped to the
+    flank, [s0, s_tip]): Newton in u = s^2, where x(u) has a finite non-zero slope down to
+    the base circle (dx/du = cos psi / (2 r) + s sin psi / (2 r_b r)), from the sampled
+    outline's guess; quadratic, 4 steps from a guess within 1e-3 reach round-off."""
+    rb = prof.r_base
+    x = jnp.clip(x, prof.x_inv[0], prof.x_inv[-1])
+    u = jnp.interp(x, prof.x_inv, prof.s_inv) ** 2
+    for _ in range(iterations):
+        s = jnp.sqrt(jnp.maximum(u, 1e-30))         # a finite gradient at the base circle
+        xs, _, _, psi = involute_point(pair, which, s)
+        r = jnp.sqrt(rb**2 + u)
+        du = jnp.cos(psi) / (2.0 * r) + s * jnp.sin(psi) / (2.0 * rb * r)
+        u = jnp.clip(u - (xs - x) / du, prof.s0**2, prof.s_tip**2)
+    return jnp.sqrt(jnp.maximum(u, 1e-30))

@@ -38,7 +38,7 @@ import numpy as np
 
 from .. import _checks
 from .geometry import GearPair, GearPairConfig
-from .profile import involute_point, relief, tooth_profile
+from .profile import fillet_nodes, flank_nodes, involute_point, relief, roll_at, tooth_profile
 
 __all__ = ["GMSOptions", "GMSMethod", "SmoothGMS", "PaperGMS", "gms_method", "n_slices_for", "StiffnessTable", "slice_compliances", "stiffness_table", "load_moments", "load_moments_cycle",
            "single_pair_stiffness", "paper_slices", "mesh_stiffness", "mesh_stiffness_cells", "gms_table", "SAINSOT_TABLE6",
@@ -226,23 +226,28 @@ def slice_compliances(pair: GearPair, which: str, r_c, load_angle: str = "local"
     """Compliances per unit width [m/N * m] of one wheel's tooth loaded at radius r_c.
 
     Returns dict with bending (Eq. 8, M^2/(E I) with the force normal to the face
-    width), shear (Eq. 9), axial (Eq. 10) and fillet foundation (Eq. 11). Integrals run
-    along the tooth axis from the root chord to the contact point (Gauss-Legendre on
-    the fillet and flank separately).
+    width), shear (Eq. 9), axial (Eq. 10) and fillet foundation (Eq. 11). The integrals
+    run along the tooth axis x from the root chord to the contact point, in the outline's
+    own parameters, where the integrands are smooth (`gearjax.mesh.profile`): the fillet's
+    arc angle, the involute's roll distance (y(x) has a square-root end at the root and a
+    3/2-power one at the base circle, which no quadrature in x resolves), Gauss-Legendre
+    panels split where the outline or the section has a kink: the base circle, the tip
+    relief's edge and `split`.
 
-    thickness: optional callable xs -> full section thickness [m] at tooth-axis positions
-    xs (a faulted slice, `gearjax.mesh.faults`: a recessed flank or a cracked root);
-    default 2 y(x) of the healthy outline. split: optional x [m] where the section jumps
-    (a crack tip), made a panel boundary so the quadrature stays exact on either side.
+    thickness: optional callable (xs, ys) -> full section thickness [m] at tooth-axis
+    positions xs, ys the healthy (relieved) half-thickness there (a faulted slice,
+    `gearjax.mesh.faults`: a recessed flank or a cracked root); default 2 ys. split:
+    optional x [m] on the flank where the section jumps (a crack tip), made a panel
+    boundary so the quadrature stays exact on either side.
     width: optional callable xs -> the section's width relative to the face width (a tooth
     treated as one beam of a reduced width, the group's breakage convention,
     `gearjax.mesh.faults.ToothBreakage(model="beam")`): area and inertia scale with it in
     the bending, shear and axial integrals; the fillet term is left to the caller.
     angle: optional array (r_c's shape) [rad] added to the load angle (the group's
     through-face convention: the force turns while the contact crosses the cut).
-    centroid: optional callable xs -> offset [m] of the section's centroid from the tooth
-    axis towards the loaded flank (an asymmetric recessed section): the axial force's
-    lever about it is y_c - centroid(x).
+    centroid: optional callable (xs, ys) -> offset [m] of the section's centroid from the
+    tooth axis towards the loaded flank (an asymmetric recessed section): the axial
+    force's lever about it is y_c - centroid.
     """
     prof = tooth_profile(pair, which)
     w = pair.wheel(which)
@@ -258,40 +263,41 @@ def slice_compliances(pair: GearPair, which: str, r_c, load_angle: str = "local"
     ca, sa = jnp.cos(a1), jnp.sin(a1)
     E, G = pair.E, pair.G
 
-    def panel(lo, hi):
-        # Gauss-Legendre nodes on [lo, hi] (hi may be a vector of contact points)
-        lo = jnp.broadcast_to(lo, jnp.shape(hi))
+    def panel(lo, hi, nodes):
+        # Gauss-Legendre in the outline's parameter p on [lo, hi] (hi may be a vector of
+        # contact points); nodes(p) -> (x, y, dx/dp)
+        lo, hi = jnp.broadcast_to(lo, jnp.shape(s_c)), jnp.broadcast_to(hi, jnp.shape(s_c))
         half = 0.5 * (hi - lo)
-        xs = lo[..., None] + half[..., None] * (_GL_X + 1.0)
-        ww = half[..., None] * _GL_W
+        xs, ys, dxdp = nodes(lo[..., None] + half[..., None] * (_GL_X + 1.0))
+        ww = half[..., None] * _GL_W * dxdp
         if thickness is None:
-            ys = jnp.interp(xs, prof.x, prof.y)
             area = 2.0 * ys                      # per unit width
-            inertia = (2.0 * ys) ** 3 / 12.0     # per unit width
         else:
-            area = thickness(xs)                 # faulted section (per unit width)
-            inertia = area**3 / 12.0
+            area = thickness(xs, ys)             # faulted section (per unit width)
+        inertia = area**3 / 12.0
         if width is not None:                    # I = W_x t^3 / 12, A = W_x t (per unit face width)
             wr = width(xs)
             area, inertia = area * wr, inertia * wr
-        lever = yc[..., None] if centroid is None else yc[..., None] - centroid(xs)
+        lever = yc[..., None] if centroid is None else yc[..., None] - centroid(xs, ys)
         moment = ca[..., None] * (xc[..., None] - xs) - sa[..., None] * lever
         bend = jnp.sum(ww * moment**2 / inertia, -1) / E
         inv_area = jnp.sum(ww / area, -1)
         return bend, inv_area
 
-    x_mid = jnp.minimum(prof.x_base, xc)
-    if split is None:
-        b1, a_1 = panel(prof.x_root, x_mid)
-        b2, a_2 = panel(x_mid, xc)
-        inv_area = a_1 + a_2
-        bending = b1 + b2
-    else:                                        # three panels: root, fillet/flank edge, section jump
-        x_s = jnp.clip(split, prof.x_root, xc)
-        lo, hi = jnp.minimum(x_mid, x_s), jnp.maximum(x_mid, x_s)
-        parts = [panel(prof.x_root, lo), panel(lo, hi), panel(hi, xc)]
-        bending = sum(p[0] for p in parts)
-        inv_area = sum(p[1] for p in parts)
+    # the flank's panel ends in roll distance: the relief's edge and the section's jump
+    # (`split`), each clipped into [s0, s_c]
+    flank = lambda s: flank_nodes(pair, which, prof, s)      # noqa: E731
+    cuts = [roll_at(pair, which, prof, prof.x_tip - pair.relief_length)]
+    if split is not None:
+        cuts.append(roll_at(pair, which, prof, split))
+    cuts = [jnp.clip(c, prof.s0, s_c) for c in cuts]
+    if len(cuts) == 2:
+        cuts = [jnp.minimum(*cuts), jnp.maximum(*cuts)]
+    edges = [prof.s0] + cuts + [s_c]
+    parts = [panel(prof.a_root, prof.a_base, lambda a: fillet_nodes(prof, a))]
+    parts += [panel(lo, hi, flank) for lo, hi in zip(edges[:-1], edges[1:])]
+    bending = sum(p[0] for p in parts)
+    inv_area = sum(p[1] for p in parts)
     shear = 1.2 * ca**2 * inv_area / G
     axial = sa**2 * inv_area / E
     # Sainsot fillet foundation (Eq. 11): u_f from the root circle to where the line of
