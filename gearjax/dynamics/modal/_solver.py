@@ -70,11 +70,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from .._interp import periodic_interp, wrap, wrap_index, wrap_int
-from .antialias import decimate_centred
-from .assembly import System, with_damping
-from .etdrk4 import _block_fn
+from ... import _checks
+from ..._interp import periodic_interp, wrap, wrap_index, wrap_int
+from ..antialias import decimate_centred
+from ..assembly import System, with_damping
+from ..etdrk4 import _block_fn
 
 __all__ = ["ModalSolver", "ModalETDRK4", "ModalTerm", "BatchedGMS", "fast_run_batch", "gms_jump_cells",
            "PHASES"]
@@ -759,7 +759,7 @@ def _combine(md, d_ref0, cells):
     whose GMS has no jumps: its table gets dk d_ref (and the crowning offset) added, so f
     is one gather pair per sub-sample. Exact: the table's grid (n_per_mesh a multiple of
     the GMS table's points) holds every kink of the interpolated GMS."""
-    from .ode import PeriodicForce
+    from ..ode import PeriodicForce
 
     e = md.exc
     if isinstance(md.gms, BatchedGMS):
@@ -786,7 +786,7 @@ def _with_fault_force(e, fault, B: int):
     displacement force (`gearjax.mesh.faults.FaultForce`, shared by the draws) as one
     batched `PeriodicForce` over lcm(e's period, the fault's) mesh periods, at the fault
     table's points per mesh (e keeps its lookup phase)."""
-    from .ode import PeriodicForce
+    from ..ode import PeriodicForce
 
     n = int(fault.n_per_mesh)
     P = fault.values.shape[-1] // n
@@ -958,7 +958,7 @@ def excitation_has_jumps(exc) -> bool:
 def _tabulate(exc, n_per_mesh: int):
     """A batched MeshExcitation as batched `PeriodicForce` tables over its hunting period
     (traceable; the force is then one gather pair per evaluation)."""
-    from .ode import PeriodicForce
+    from ..ode import PeriodicForce
 
     return jax.vmap(lambda e: PeriodicForce.from_excitation(e, n_per_mesh))(exc)
 
@@ -1005,7 +1005,7 @@ class ModalSolver(eqx.Module):
                  dtype: str = "float64",
                  phase: Optional[str] = None, excitation_table="auto", max_speed_rps: float = 100.0,
                  blocks_per_step: int = 32):
-        from .simulate import Simulator
+        from ..simulate import Simulator
 
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a Simulator, got {type(sim).__name__}")
