@@ -79,8 +79,10 @@ _persistent_compilation_cache()
 # Modules that build the same compiled programs run in one group (one worker), so the second
 # reuses the first's in-process programs instead of tracing and lowering them again:
 # test_calibrate_path's synthetic problem is test_calibrate's (tests/calib_problem.py);
-# test_store_integrity's store is test_datasets' reference store's spec (tests/tiny_spec.py).
-SHARED_GROUPS = {"test_calibrate_path": "test_calibrate", "test_store_integrity": "test_datasets"}
+# test_store_integrity's and test_stream's stores are test_datasets' reference store's spec
+# (tests/tiny_spec.py).
+SHARED_GROUPS = {"test_calibrate_path": "test_calibrate", "test_store_integrity": "test_datasets",
+                 "test_stream": "test_datasets"}
 
 
 @pytest.hookimpl(tryfirst=True)
