@@ -98,19 +98,19 @@ constraints:
 	done
 
 bench: $(STAMP)
-	$(BIN)/python scripts/bench_gms.py
-	$(BIN)/python scripts/bench_errors.py
-	$(BIN)/python scripts/bench_simulate.py
-	$(BIN)/python scripts/bench_dataset.py
+	$(BIN)/python benchmarks/bench_gms.py
+	$(BIN)/python benchmarks/bench_errors.py
+	$(BIN)/python benchmarks/bench_simulate.py
+	$(BIN)/python benchmarks/bench_dataset.py
 
 dataset: $(STAMP)
 	$(BIN)/python -m gearjax dataset --spec scripts/specs/small.toml --out out/small.zarr
 
 reproduce: $(STAMP)
-	$(BIN)/python scripts/reproduce_paper.py --out out/figures
+	$(BIN)/python studies/reproduce_paper.py --out out/figures
 
 calibrate: $(STAMP)
-	$(BIN)/python scripts/calibrate_phm09.py
+	$(BIN)/python studies/calibrate_phm09.py
 
 clean:
 	rm -rf out .pytest_cache dist

@@ -14,7 +14,7 @@ Rows: the modal solver at its default options in the phase of the reference, "st
 "nominal" (the rigid rotation); --float32 adds the float32 path (state phase) against the
 float64 reference.
 
-    python scripts/accuracy_fast.py [--duration 0.5] [--draws 2] [--cases ...] [--json]
+    python benchmarks/accuracy_fast.py [--duration 0.5] [--draws 2] [--cases ...] [--json]
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Benchmark: the pieces of a damping-profiled calibration on the PHM09 problem of
-`scripts/calibrate_phm09.py` (its default settings, geometry of the shipped fit).
+`studies/calibrate_phm09.py` (its default settings, geometry of the shipped fit).
 
 Rows: the basis solves (`CalibrationProblem.gram`: 2 + draws x terms solves per speed), their
 VJP (`gram_vjp`), one loss evaluation and one loss value-and-gradient at fixed statistics
@@ -7,7 +7,7 @@ VJP (`gram_vjp`), one loss evaluation and one loss value-and-gradient at fixed s
 geometry scan runs per start and grid point). Compile (first call) reported apart from
 the steady state (median of the repeats).
 
-Usage: python scripts/bench_calibration.py [--repeats 5]
+Usage: python benchmarks/bench_calibration.py [--repeats 5]
 """
 from __future__ import annotations
 
@@ -19,14 +19,40 @@ import equinox as eqx
 import jax.numpy as jnp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))     # calibrate_phm09
 
 import _bench  # noqa: E402
 import calibrate_phm09 as C  # noqa: E402
 import gearjax  # noqa: E402,F401  (float64)
 from gearjax.calibrate.loss import objective_value_and_grad  # noqa: E402
-from gearjax.calibrate.optimise import _inner  # noqa: E402
 from gearjax.calibrate.problem import CalibrationProblem  # noqa: E402
 from gearjax.data.phm09 import measured_table  # noqa: E402
+
+
+@eqx.filter_jit
+def inner_fit(objective, u_full, st, free_idx: tuple, iters: int = 100):
+    """The profiled calibration's inner fit (private in gearjax.calibrate.optimise; this is
+    the same loop on the public API): optax.lbfgs over the entries free_idx of u for fixed
+    basis statistics st, then the loss and its gradients at the optimum."""
+    import jax
+    import optax
+
+    if free_idx:
+        fi = jnp.asarray(free_idx)
+        opt = optax.lbfgs()
+        f = lambda w: objective.loss(u_full.at[fi].set(w), st)  # noqa: E731
+        vg = optax.value_and_grad_from_state(f)
+
+        def step(carry, _):
+            w, s = carry
+            val, g = vg(w, state=s)
+            upd, s = opt.update(g, s, w, value=val, grad=g, value_fn=f)
+            return (optax.apply_updates(w, upd), s), val
+
+        (w, _), _ = jax.lax.scan(step, (u_full[fi], opt.init(u_full[fi])), None, length=iters)
+        u_full = u_full.at[fi].set(w)
+    val, (gu, gst) = objective_value_and_grad(objective, u_full, st)
+    return u_full, val, gst, gu
 
 
 def main(argv=None):
@@ -50,7 +76,7 @@ def main(argv=None):
     row("basis VJP (gram_vjp)", prob.gram_vjp, u, gst)
     loss = eqx.filter_jit(lambda objective, u_, st_: objective.loss(u_, st_))
     row("loss at fixed statistics", loss, prob.objective, u, st, repeats=50)
-    row("inner fit (100 L-BFGS steps)", _inner, prob.objective, u, st, others)
+    row("inner fit (100 L-BFGS steps)", inner_fit, prob.objective, u, st, others)
     _bench.report("calibration", rows, {"problem": {"speeds": list(prob.targets.speeds), "draws": cfg.draws,
                                                     "solves": prob.basis.solves, "bins": len(getattr(st, "bins", st.freq_hz)),
                                                     "frequency_bins": int(st.freq_hz.shape[0]),

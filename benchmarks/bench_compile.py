@@ -8,7 +8,7 @@ while loops), trace + lowering CPU-s, backend compile CPU-s, one run's CPU-s and
 gradient (the same under every flag set, to round-off). `--passes` also sums XLA's HLO pass
 times (from its `hlo_pass_pipeline` log) of the compile.
 
-    python scripts/bench_compile.py [--passes] [--json out.json]
+    python benchmarks/bench_compile.py [--passes] [--json out.json]
 
 Prints JSON and a table (docs/testing.md quotes it).
 """

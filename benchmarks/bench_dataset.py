@@ -5,7 +5,7 @@ Dataset: bgu_spur_17_38, 64 draws x 0.2 s at 50 kHz (grade 7, 20 rps, 10 N m, se
 `generate` summary: seconds of kept signal per wall second, the Simulator builds and
 JAX compiles (measured from JAX's compile events) left out; `..._incl_compile` keeps
 them. Prints a table and a JSON line.
-Usage: python scripts/bench_dataset.py [--draws N] [--workers N] [--chunk-size N] [--out DIR]
+Usage: python benchmarks/bench_dataset.py [--draws N] [--workers N] [--chunk-size N] [--out DIR]
 """
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ settle 0.05 s, vmap width 8, chunks of 16, in this process. Variants:
 Throughput: `kept_draw_seconds_per_s` of the `generate` summary (compile and Simulator
 builds left out; the per-sample host assembly is inside it), and with compile.
 Prints a JSON document and a table (`_bench.report`).
-Usage: python scripts/bench_dataset_axes.py [--draws N] [--variants plain,rig,geometry,etdrk4,profiles]
+Usage: python benchmarks/bench_dataset_axes.py [--draws N] [--variants plain,rig,geometry,etdrk4,profiles]
 """
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ runner (`auto_chunk_size`: they stream, one chunk in memory at a time). The peak
 the process's high-water mark (`resource.getrusage(RUSAGE_SELF).ru_maxrss`, Linux: KiB),
 sampled before and after; the issue's bound is 4 GB. Prints a table and a JSON line.
 
-    python scripts/bench_dataset_memory.py [--draws 10000] [--duration 1] [--vmap-width 64] [--out DIR] [--keep]
+    python benchmarks/bench_dataset_memory.py [--draws 10000] [--duration 1] [--vmap-width 64] [--out DIR] [--keep]
                                            [--workers N] [--chunk-size N]
 
 --workers N runs the chunks on N local Dask worker processes (`gearjax dataset --workers N`);

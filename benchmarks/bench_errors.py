@@ -1,6 +1,6 @@
 """Benchmark: draw profile errors and tabulate mesh excitations for a batch of draws.
 
-Usage: python scripts/bench_errors.py [--preset khk] [--draws 1000] [--repeats 5] [--mode smooth]
+Usage: python benchmarks/bench_errors.py [--preset khk] [--draws 1000] [--repeats 5] [--mode smooth]
 Prints a table, then one JSON line. Compile time (first call) is reported separately
 from the steady state (median of the repeats).
 """

@@ -1,7 +1,7 @@
 """Benchmark: GMS over one mesh cycle, one geometry and N geometries under vmap, both
 modes; compile time separate from steady state. Prints JSON and a table.
 
-    python scripts/bench_gms.py [--batch 1000] [--n-points 256]
+    python benchmarks/bench_gms.py [--batch 1000] [--n-points 256]
 """
 from __future__ import annotations
 

@@ -3,7 +3,7 @@ bgu_spur_17_38 and khk, and batched draws; compile time separate from steady sta
 The group's MATLAB/Octave model takes 68-76 s per 1.9 s simulated on this machine
 (shared/reference/bgu-spur/*summary.txt, s17_38_din7_seeds.csv). Prints JSON + table.
 
-    python scripts/bench_simulate.py [--duration 1.0] [--fs 50000] [--batch 32]
+    python benchmarks/bench_simulate.py [--duration 1.0] [--fs 50000] [--batch 32]
 """
 from __future__ import annotations
 

@@ -80,10 +80,11 @@ check() {  # check NAME COMMAND...: runs it, output in $WORK/NAME.out
 check "wheel holds data" "$V/python" - "$WHEEL" <<'EOF'
 import sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
-need = ["gearjax/data/phm09_fit.json", "gearjax/data/phm09_measured.csv", "gearjax/__main__.py", "gearjax/cli/app.py"]
+need = ["gearjax/data/phm09_fit.json", "gearjax/data/phm09_measured.csv", "gearjax/__main__.py", "gearjax/cli/app.py",
+        "gearjax/reference/__init__.py", "gearjax/reference/__main__.py"]
 missing = [n for n in need if n not in names]
 assert not missing, f"missing from the wheel: {missing}"
-assert not [n for n in names if n.startswith(("tests/", "scripts/", "notebooks/"))], "wheel carries non-package files"
+assert not [n for n in names if n.startswith(("tests/", "scripts/", "notebooks/", "benchmarks/", "studies/"))], "wheel carries non-package files"
 print(len(names), "files")
 EOF
 check "import gearjax" "$V/python" -c '

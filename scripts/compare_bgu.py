@@ -14,7 +14,7 @@ Cases (names as in the reference files, `../shared/reference/bgu-spur/`, copies 
   (`gearjax.mesh.modulation.Eccentricity`); always one full hunting cycle (0.95 s), as its
   extra keys compare the first shaft-order sidebands of the dominant mesh harmonics with
   the reference's whole-record spectrum (`tests/data/bgu-spur/<case>_orders.csv`, made by
-  `scripts/make_test_data_modulation.py`, or the full record when present).
+  `tests/tools/make_test_data_modulation.py`, or the full record when present).
 - the five fault cases `s17_38_fault_*` (one faulted tooth on the output gear, ideal
   profiles; `scripts/compare_faults.py` has the fault definitions and extra keys: the faulty
   GMS over the hunting cycle pointwise and its faulted interval; docs/faults.md).
@@ -118,7 +118,7 @@ def reference_orders(ref_dir: Path, case: str) -> np.ndarray:
         p = d / f"{case}_orders.csv"
         if p.is_file():
             return np.loadtxt(p, delimiter=",", skiprows=1)[:, 2:7]
-    raise ValueError(f"no reference orders for {case} in {ref_dir} (run scripts/make_test_data_modulation.py)")
+    raise ValueError(f"no reference orders for {case} in {ref_dir} (run tests/tools/make_test_data_modulation.py)")
 
 
 def kurtosis(x) -> float:

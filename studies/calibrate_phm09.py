@@ -45,7 +45,7 @@ Bounds (each a physical range, not a fitting convenience):
 Writes gearjax/data/phm09_fit.json (the fit, the geometry scan, identifiability, load
 ratios and leave-one-speed-out).
 
-    python scripts/calibrate_phm09.py [--out FIT.json] [--order-weight W[,W...]] [--modules ...]
+    python studies/calibrate_phm09.py [--out FIT.json] [--order-weight W[,W...]] [--modules ...]
         [--helices ...] [--face-widths ...] [--no-loso] [--light-torque T] [--rms-without-orders 7,8,9]
 
 --rms-without-orders K,...: a diagnostic (write it elsewhere with --out): the RMS targets, fitted
@@ -216,7 +216,7 @@ def _floats(text: str) -> tuple:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The script's options (also read by `scripts/bench_calibration.py`)."""
+    """The script's options (also read by `benchmarks/bench_calibration.py`)."""
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "gearjax" / "data" / "phm09_fit.json"))
     ap.add_argument("--fs", type=float, default=40_000.0)

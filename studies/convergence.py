@@ -6,24 +6,21 @@ evaluation points ("smooth" mode), with the compute time per GMS against slices 
 The reference is the smooth-mode integral on a 4097-point profile table.
 Writes out/convergence/convergence.csv and convergence.png.
 
-    python scripts/convergence.py [--out out/convergence] [--n-points 256]
+    python studies/convergence.py [--out out/convergence] [--n-points 256]
 """
 from __future__ import annotations
 
 import argparse
 import csv
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import gearjax  # noqa: E402,F401
-from gearjax.presets import get_preset  # noqa: E402
-from gearjax.mesh.gms import gms_cycle  # noqa: E402
-from gearjax.mesh.stiffness import GMSOptions, PaperGMS  # noqa: E402
+import gearjax  # noqa: F401
+from gearjax.presets import get_preset
+from gearjax.mesh.gms import gms_cycle
+from gearjax.mesh.stiffness import GMSOptions, PaperGMS
 
 
 def _timed(cfg, opts, n):
@@ -59,8 +56,6 @@ def main(argv=None):
         wr.writerows(rows)
     from matplotlib.figure import Figure
 
-    from gearjax._io import save_figure
-
     p = [r for r in rows if r["mode"] == "paper"]
     s = [r for r in rows if r["mode"] == "smooth"]
     fig = Figure(figsize=(11, 4), constrained_layout=True)
@@ -77,7 +72,7 @@ def main(argv=None):
     ax[1].set_xlabel("slices per mm")
     ax[1].set_ylabel("time per GMS [ms]")
     ax[1].set_title("(b) compute time, paper mode")
-    save_figure(fig, out / "convergence.png")
+    fig.savefig(out / "convergence.png", dpi=120)
     for r in rows:
         print(r)
 

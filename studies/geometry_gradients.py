@@ -1,6 +1,6 @@
 """How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1).
 
-Usage: python scripts/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
+Usage: python studies/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
        [--points 9] [--configs default,refined] [--grade 7] [--channel mesh_force_0] [--fd-steps 1e-4,1e-3]
        [--solver simulator|modal] [--freeze-modes] [--load-nm 10]
 
@@ -45,7 +45,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "benchmarks"))   # _bench
 
 CONFIGS = {"default": dict(n_phase=512, max_step_us=10.0), "refined": dict(n_phase=4096, max_step_us=1.0)}
 

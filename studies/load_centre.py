@@ -1,6 +1,6 @@
 """The moving load centre against the fixed one (`Simulator(load_centre=...)`).
 
-Usage: python scripts/load_centre.py [--json] [--duration 0.1]
+Usage: python studies/load_centre.py [--json] [--duration 0.1]
 
 For khk and phm09_helical (stage 1), healthy and ideal, 40 rps, 10 N m, 50 kHz: how far
 the contact's stiffness centre E_k[u] moves across the face over a mesh cycle

@@ -9,7 +9,7 @@ damping_frame "elastic" (the preset's default: modal damping of the deformation 
 "absolute" (the group's model's convention: modal damping of the absolute velocities,
 a viscous drag on the rotation; `gearjax.dynamics.train.RigConfig.damping_frame`).
 
-    python scripts/operating_conditions.py [--frames elastic,absolute] [--fast] [--json OUT]
+    python studies/operating_conditions.py [--frames elastic,absolute] [--fast] [--json OUT]
 
 Run time: ~2-4 min per frame on 2 shared CPU cores (full size).
 """

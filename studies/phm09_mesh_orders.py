@@ -11,7 +11,7 @@ torques and gains), simulated at 160 kHz, decimated (anti-aliased, `signals.deci
 profile errors, so every line is on a bin), resampled at the nominal speed, rectangular
 window; amplitudes power-averaged over the fit's draws (2, seed 0).
 
-    python scripts/phm09_mesh_orders.py [--draws N] [--speeds 30,40,50]
+    python studies/phm09_mesh_orders.py [--draws N] [--speeds 30,40,50]
 
 Run time: ~3 min on 2 CPU cores.
 """

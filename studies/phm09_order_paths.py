@@ -16,7 +16,7 @@ measured table (`gearjax/data/phm09_measured.csv`, both repeats):
    over a small shift);
 3. the same ratios of the stored fit (`gearjax/data/phm09_fit.json`, its `order_points`).
 
-    python scripts/phm09_order_paths.py          (a second; no simulation)
+    python studies/phm09_order_paths.py          (a second; no simulation)
 """
 from __future__ import annotations
 

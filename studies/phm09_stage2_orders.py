@@ -8,7 +8,7 @@ x oversample 2, 0.1 s after 0.04 s, 2 DIN 7 draws, seed 0), scaled to 100 N m at
 2. the same orders of each wheel's y acceleration at the shipped fit's geometry and damping.
 Measured (phm09_measured.csv, amp_o8): 0.03-0.41 g.
 
-    python scripts/phm09_stage2_orders.py          (~3 min on 2 CPU cores)
+    python studies/phm09_stage2_orders.py          (~3 min on 2 CPU cores)
 """
 from __future__ import annotations
 

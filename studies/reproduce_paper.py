@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Regenerate every figure of the tutorial notebooks as PNG files.
 
-    python scripts/reproduce_paper.py [--fast] [--out out/figures] [--only 01 04]
+    python studies/reproduce_paper.py [--fast] [--out out/figures] [--only 01 04]
 
 Each notebook in notebooks/ (jupytext percent format) is converted to ipynb in memory
 and executed top to bottom by nbclient in a kernel that runs THIS interpreter

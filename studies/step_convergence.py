@@ -3,7 +3,7 @@ khk with tip relief, 40 rps, 10 N m, phase "nominal", 0.01 s at 40 kHz after 0.0
 gears and one DIN 7 draw (seed 0), max_step_us 10 (the default), 5, 2 and 1. Run on two
 commits to compare their discretisations (e.g. before and after a change of coordinates).
 
-    python scripts/step_convergence.py [--channels mesh_force_0,vertical] [--steps-us 10,5,2,1]
+    python studies/step_convergence.py [--channels mesh_force_0,vertical] [--steps-us 10,5,2,1]
 
 Run time: ~1.5 min on 2 CPU cores.
 """

@@ -132,7 +132,7 @@ def test_phm09_fit_reproduces_the_measured_rms(phm09_fit, phm09_sims):
     point, at the bound: the direct simulation equals the fit's basis superposition to
     ~2e-9), ratios 0.14-8.63 %. A change of the model or of the shipped fit that moves the
     worst point out by more than 1e-6 fails here: the fit's and the README's figures are
-    then stale (refit with scripts/calibrate_phm09.py)."""
+    then stale (refit with studies/calibrate_phm09.py)."""
     fit = phm09_fit
     model, sims = phm09_sims
     assert model.damping_frame == fit["damping_frame"] == "elastic"

@@ -92,7 +92,7 @@ def _synthetic(problem, module_mm, x):
 
 
 def test_scan_of_subsets_equals_their_own_scans(problem):
-    """scan_geometry(subsets=...) (the leave-one-speed-out fits of scripts/calibrate_phm09.py):
+    """scan_geometry(subsets=...) (the leave-one-speed-out fits of studies/calibrate_phm09.py):
     a problem on one of the two speeds, scanned on the two-speed problem's solves, gives the
     table and best point of its own scan (its own solves at that speed); a subset with a
     speed the problem lacks, or another configuration, is refused."""

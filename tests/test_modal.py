@@ -315,7 +315,7 @@ def test_gradients_match_finite_differences():
 ])
 def test_default_steps(preset, fs, kw, expect):
     """The default steps and sub-samples per output sample that the accuracy table of
-    docs/performance.md was measured with (scripts/accuracy_fast.py)."""
+    docs/performance.md was measured with (benchmarks/accuracy_fast.py)."""
     sim = Simulator(get_train(preset), fs_hz=fs, duration_s=0.002, settle_s=0.0)
     solver = ModalSolver(sim, **kw)
     assert (solver.st.S, solver.st.M) == expect

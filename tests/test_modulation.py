@@ -5,7 +5,7 @@ Sideband amplitudes of 0.25 s records are least-squares fits of the tones
 h f_mesh + a f_in + b f_out (|a|, |b| <= 2) around a mesh harmonic, Hann-weighted (the
 record holds 10 input and 4.5 output revolutions, too short for bins of the output
 shaft's orders). The reference's values are from its whole hunting cycle
-(tests/data/bgu-spur/<case>_orders.csv, scripts/make_test_data_modulation.py), where every
+(tests/data/bgu-spur/<case>_orders.csv, tests/tools/make_test_data_modulation.py), where every
 such tone is on a bin; the estimator reproduces them from the reference's own 0.25 s
 copy (checked below), so the comparison tests the model, not the estimator.
 """

@@ -26,7 +26,7 @@ pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("reproduce_paper", ROOT / "scripts" / "reproduce_paper.py")
+_spec = importlib.util.spec_from_file_location("reproduce_paper", ROOT / "studies" / "reproduce_paper.py")
 rp = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(rp)
 

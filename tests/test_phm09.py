@@ -37,7 +37,7 @@ def runs1(data_dir):
 @pytest.fixture(scope="module")
 def derived(runs1):
     """The table's rows of the six repeat-1 records, computed now from the raw records
-    (`phm09.summarise_run`, what scripts/make_phm09_table.py writes)."""
+    (`phm09.summarise_run`, what tests/tools/make_phm09_table.py writes)."""
     return pd.DataFrame([row for ds in runs1.values() for row in phm09.summarise_run(ds)])
 
 
@@ -157,7 +157,7 @@ def test_30hz_high_speed_and_rms(run30):
 
 
 def test_stored_table_is_fresh(derived, table):
-    """gearjax/data/phm09_measured.csv is what `scripts/make_phm09_table.py` computes now
+    """gearjax/data/phm09_measured.csv is what `tests/tools/make_phm09_table.py` computes now
     from the raw records (a freshness check of the shipped table against the loader and
     summary code), for one record per speed and load label (repeat 1): every stored value of
     those 12 rows (speed, RMS, 18 order amplitudes per channel) to 1e-6 relative. The table
@@ -189,7 +189,7 @@ def test_stored_table_is_fresh(derived, table):
 def _make_table_script():
     import importlib.util
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "make_phm09_table.py"
+    path = Path(__file__).resolve().parent / "tools" / "make_phm09_table.py"
     spec = importlib.util.spec_from_file_location("make_phm09_table", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -120,7 +120,7 @@ def test_geometry_gradients_through_the_solver(solver):
     (forward mode, as the calibration's solves; the tip relief with this one only).
 
     The first four: AD = Richardson central differences in u (steps 1e-4 and 5e-5) to 1e-4.
-    Measured (`python scripts/geometry_gradients.py --solver S --channel mesh_force_0 --configs
+    Measured (`python studies/geometry_gradients.py --solver S --channel mesh_force_0 --configs
     default --points 0 --fd-steps 1e-4,4e-4`): 2e-8 (module) to 5e-5 (pressure angle) apart
     with either solver. Both integrate about the rigid rotation, so the RMS moves by only
     2e-9 to 1e-8 (relative) over geometry steps of 1e-10, ~1e-5 of the difference quotient at

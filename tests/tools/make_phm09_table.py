@@ -1,6 +1,6 @@
 """Regenerate gearjax/data/phm09_measured.csv from the PHM09 "helical 1" records.
 
-Usage:  python scripts/make_phm09_table.py [--shared DIR] [--out CSV]
+Usage:  python tests/tools/make_phm09_table.py [--shared DIR] [--out CSV]
 
 ``--shared`` is the shared folder holding ``data/phm09-helical1/*.zip`` (default
 ``../shared`` relative to the repository root).  One row per run and channel
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import pandas as pd
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from gearjax.data import phm09  # noqa: E402
@@ -67,7 +67,7 @@ def provenance(table: pd.DataFrame) -> list[str]:
         "PHM09 helical 1 (healthy) gearbox: measured summary, long format (run x channel)",
         "source: PHM Society 2009 Data Challenge, labeled helical-1 records "
         f"({len(runs)} zips in shared/{DATA_SUBDIR.as_posix()}); http://www.phmsociety.org/competition/09",
-        f"generated: {_dt.date.today().isoformat()} by scripts/make_phm09_table.py",
+        f"generated: {_dt.date.today().isoformat()} by tests/tools/make_phm09_table.py",
         f"fs_hz: {phm09.FS_HZ:.6f} (200 kHz / 3); accelerometer sensitivity 0.010 V/g "
         "(Endevco 6259M31): g = V / 0.010; tach 10 pulses/rev of input shaft",
         "rms_g: AC RMS (mean removed; the ~2.15 g DC offset is electrical) of the whole record",

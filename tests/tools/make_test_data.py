@@ -1,7 +1,7 @@
 """Copy the small reference files the tests read from ../shared/reference/bgu-spur into
 tests/data/bgu-spur (signals shortened to their first 0.25 s; 2 or 4 float32 columns kept
 as in the source; the fault cases' GMS over the hunting cycle and faulted-pair stiffness
-copied whole, tests/test_faults.py). Run from the repository root: `python scripts/make_test_data.py`."""
+copied whole, tests/test_faults.py). Run from the repository root: `python tests/tools/make_test_data.py`."""
 from __future__ import annotations
 
 import shutil
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT.parent / "shared" / "reference" / "bgu-spur"
 DST = ROOT / "tests" / "data" / "bgu-spur"
 FS = 258_400.0

@@ -10,7 +10,7 @@ the input shaft (+-40 Hz) and of the output shaft (+-40 x 17 / 38 Hz), from the
 rectangular-window spectrum of the whole record (every such frequency is a multiple of
 the hunting frequency 40 / 38 Hz, so it lies exactly on a bin: no leakage).
 
-Usage: python scripts/make_test_data_modulation.py   (needs ../shared)
+Usage: python tests/tools/make_test_data_modulation.py   (needs ../shared)
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT.parent / "shared" / "reference" / "bgu-spur"
 DST = ROOT / "tests" / "data" / "bgu-spur"
 Z_P, Z_G, N_HARM = 17, 38, 20
