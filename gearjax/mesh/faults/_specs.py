@@ -74,11 +74,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from .geometry import GearPair, GearPairConfig
-from .gms import gms_cycle
-from .profile import involute_point, tooth_profile
-from .stiffness import (GMSOptions, contact_radii, default_n_pairs, hertz_stiffness_per_width, load_moments,
+from ... import _checks
+from ..geometry import GearPair, GearPairConfig
+from ..gms import gms_cycle
+from ..profile import involute_point, tooth_profile
+from ..stiffness import (GMSOptions, contact_radii, default_n_pairs, hertz_stiffness_per_width, load_moments,
                         mesh_stiffness, n_slices_for, paper_slices, single_pair_stiffness, slice_compliances,
                         stiffness_table)
 
@@ -1125,7 +1125,7 @@ class FaultForce(eqx.Module):
                           lookup=getattr(other, "lookup", "mesh"))
 
     def force(self, tau):
-        from .._interp import periodic_interp
+        from ..._interp import periodic_interp
 
         f = periodic_interp(self.values, tau * self.n_per_mesh)
         return f if self.other is None else f + self.other.force(tau)
