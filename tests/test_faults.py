@@ -3,9 +3,8 @@ fault period against the group's spur model (tests/data/bgu-spur, README section
 "Replayable profile errors, single terms, and faults"), the helical band's window in
 paper mode, the multi-period GMS table in the simulator, severity gradients, the CLI.
 
-Measured numbers these tolerances come from: docs/faults.md (scripts/compare_faults.py)."""
+Measured numbers these tolerances come from: docs/faults.md (`python -m gearjax.reference faults`)."""
 import functools
-import importlib.util
 import math
 from pathlib import Path
 
@@ -19,20 +18,12 @@ from gearjax.mesh import faults as F
 from gearjax.mesh.gms import gms_cycle
 from gearjax.mesh.stiffness import GMSOptions, PaperGMS
 from gearjax.presets import get_preset, get_train, gms_options_for
+from gearjax.reference import bgu as CB
+from gearjax.reference import faults as CF
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "tests" / "data" / "bgu-spur"
 PRESET = "bgu_spur_17_38"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("compare_faults", ROOT / "scripts" / "compare_faults.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-CF = _script()
 
 
 # ------------------------------------------------------------------ validation and specs
@@ -119,7 +110,7 @@ def test_healthy_part_of_the_faulty_table_is_gms_cycle():
 
 
 # (case, GMS worst tolerance): the achieved max |k - k_ref| / k_ref_healthy (measured on
-# this code, scripts/compare_faults.py; docs/faults.md) x 1.7-2, rounded up: missing
+# this code, gearjax.reference.faults; docs/faults.md) x 1.7-2, rounded up: missing
 # 0.059 % -> 0.1 %, partial face 2.17 % -> 4 % (the reference's wider section changes,
 # docs/faults.md), breakage 0.152 % -> 0.3 % (the reference's wide beam, model="beam"),
 # through face 0.059 % -> 0.1 % (its convention, contact="bgu"), destruction 0.104 % ->
@@ -160,7 +151,7 @@ def test_through_face_reference_lies_between_lost_and_kept_contact():
     ok = np.abs(healthy / np.interp(tau % 1, np.linspace(0, 1, 1178, endpoint=False),
                                     np.loadtxt(REF / "s17_38_gms_one_mesh_cycle_tip_relief_on.csv",
                                                delimiter=",", skiprows=1)[:, 1]) - 1) < 0.02
-    ok &= ~CF._jumps(G, 1178) & ~CF._jumps(kept, 1178) & ~CF._jumps(lost, 1178)     # engagement steps
+    ok &= ~CF.jump_mask(G, 1178) & ~CF.jump_mask(kept, 1178) & ~CF.jump_mask(lost, 1178)     # engagement steps
     assert np.all(G[ok] >= 0.98 * lost[ok]) and np.all(G[ok] <= 1.02 * kept[ok])
     assert np.min(lost / healthy) < 0.6 < np.min(G / healthy)
 
@@ -473,12 +464,10 @@ def test_cli_simulate_fault(capsys):
 
 
 def test_compare_bgu_fault_case_keys(capsys):
-    """scripts/compare_bgu.py runs the fault cases with the same JSON keys as the others."""
+    """gearjax.reference.bgu runs the fault cases with the same JSON keys as the others."""
     import json
 
-    spec = importlib.util.spec_from_file_location("compare_bgu", ROOT / "scripts" / "compare_bgu.py")
-    cb = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cb)
+    cb = CB
     assert set(cb.FAULTS) == set(CF.CASES) and not cb.NOT_EXPRESSIBLE
     assert cb.main(["--json", "--short", "--case", "s17_38_fault_missing_tooth", "--ref-dir", str(REF)]) == 0
     e = json.loads(capsys.readouterr().out)["cases"]["s17_38_fault_missing_tooth"]

@@ -2,13 +2,12 @@
 
 Replays of the reference's own deviation matrices (tests/data/bgu-spur, README there):
 the error mesh force equals the reference's 4th signal column, and the vibration RMS
-agrees, on the 0.25 s short copies, through `scripts/compare_bgu.py` (the same numbers
-the script prints). Then gearjax's own DIN7 draws, with the reference's conventions, lie
+agrees, on the 0.25 s short copies, through `gearjax.reference.bgu` (the same numbers
+`python -m gearjax.reference bgu --short` prints). Then gearjax's own DIN7 draws, with the reference's conventions, lie
 in the distribution of the reference's seeds (full-record RMS, so full 0.95 s records).
 Measured numbers and the causes: docs/excitation.md.
 """
 import dataclasses
-import importlib.util
 import json
 from pathlib import Path
 
@@ -22,12 +21,10 @@ from gearjax.mesh.deviations import (DeviationConventions, ProfileErrorSpec,
                                      tooth_deviations)
 from gearjax.mesh.excitation import deviation_excitation
 from gearjax.presets import deviation_conventions_for, get_preset, gms_options_for, profile_errors_for
+from gearjax.reference import bgu as compare_bgu
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "tests" / "data" / "bgu-spur"
-_spec = importlib.util.spec_from_file_location("compare_bgu", ROOT / "scripts" / "compare_bgu.py")
-compare_bgu = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(compare_bgu)
 
 SPUR = get_preset("bgu_spur_17_38")
 OPTS = gms_options_for("bgu_spur_17_38")

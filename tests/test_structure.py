@@ -24,8 +24,9 @@ KNOWN_CIRCLES = set()     # the four of 2026-12-24 (docs/architecture.md) are go
 # what each layer must not import (prefixes)
 FORBIDDEN = {
     "gearjax.mesh": ("gearjax.dynamics", "gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli",
-                     "gearjax.plots"),
-    "gearjax.dynamics": ("gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli"),
+                     "gearjax.plots", "gearjax.reference"),
+    "gearjax.dynamics": ("gearjax.presets", "gearjax.datasets", "gearjax.calibrate", "gearjax.cli",
+                         "gearjax.reference"),
     "gearjax.datasets": ("gearjax.cli", "gearjax.calibrate"),
     "gearjax.calibrate": ("gearjax.cli", "gearjax.datasets"),
 }

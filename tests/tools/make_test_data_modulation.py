@@ -18,20 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from gearjax.reference import order_table   # gearjax.signals.order_spectrum at the mesh harmonics and sidebands
+
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT.parent / "shared" / "reference" / "bgu-spur"
 DST = ROOT / "tests" / "data" / "bgu-spur"
-Z_P, Z_G, N_HARM = 17, 38, 20
-HUNT = Z_G                       # bins per input-shaft order (record = 38 input revolutions)
-
-
-def order_table(x: np.ndarray) -> np.ndarray:
-    """(N_HARM, 5) amplitudes at bins h*Z_P*HUNT + (0, -HUNT, +HUNT, -Z_P, +Z_P)."""
-    n = x.size
-    amp = np.abs(np.fft.rfft(x - x.mean())) * 2.0 / n
-    h = np.arange(1, N_HARM + 1)[:, None]
-    offs = np.array([0, -HUNT, HUNT, -Z_P, Z_P])[None, :]
-    return amp[h * Z_P * HUNT + offs]
+Z_P, Z_G, N_HARM = 17, 38, 20   # the record is Z_G = 38 input revolutions: bins of 1/38 order
 
 
 def main() -> None:
@@ -39,7 +31,7 @@ def main() -> None:
         sig = np.fromfile(SRC / f"{case}_signal.f32", "<f4").reshape(-1, ncol).astype(np.float64)
         assert sig.shape[0] == 245_480
         rows = []
-        tv, th = order_table(sig[:, 0]), order_table(sig[:, 1])
+        tv, th = order_table(sig[:, 0], Z_P, Z_G, N_HARM), order_table(sig[:, 1], Z_P, Z_G, N_HARM)
         for i in range(N_HARM):
             rows.append([i + 1, (i + 1) * 680.0, *tv[i], *th[i]])
         head = ("harmonic,freq_hz,vrt_mesh,vrt_in_lower,vrt_in_upper,vrt_out_lower,vrt_out_upper,"

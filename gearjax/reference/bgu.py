@@ -1,7 +1,7 @@
 """gearjax against the group's public spur model: every reference case gearjax can express.
 
-Usage: python scripts/compare_bgu.py [--json] [--short] [--draws N] [--conventions reference|physical]
-                                      [--ref-dir DIR]
+Usage: python -m gearjax.reference bgu [--json] [--short] [--draws N] [--conventions reference|physical]
+                                        [--ref-dir DIR] [--case NAME ...]
 
 Cases (names as in the reference files, `../shared/reference/bgu-spur/`, copies in
 `tests/data/bgu-spur/`; README there), all on the `bgu_spur_17_38` preset at 40 rps, 10 N m:
@@ -16,7 +16,7 @@ Cases (names as in the reference files, `../shared/reference/bgu-spur/`, copies 
   the reference's whole-record spectrum (`tests/data/bgu-spur/<case>_orders.csv`, made by
   `tests/tools/make_test_data_modulation.py`, or the full record when present).
 - the five fault cases `s17_38_fault_*` (one faulted tooth on the output gear, ideal
-  profiles; `scripts/compare_faults.py` has the fault definitions and extra keys: the faulty
+  profiles; `gearjax.reference.faults` has the fault definitions and extra keys: the faulty
   GMS over the hunting cycle pointwise and its faulted interval; docs/faults.md).
 
 Per case (signed relative errors gearjax / reference - 1; null where not applicable):
@@ -41,6 +41,9 @@ seeds are full-record RMS values, so that case always simulates 0.95 s.
 `--conventions physical` runs the deviation cases with gearjax's physical conventions
 instead of the reference's (docs/excitation.md quantifies the difference).
 Prints a table (to stderr with --json) and, with --json, one JSON object on stdout.
+The reference data is read from `--ref-dir` (default `../shared/reference/bgu-spur` beside the
+source tree when present, else the source tree's `tests/data/bgu-spur`; an installed wheel
+carries none).
 """
 from __future__ import annotations
 
@@ -52,7 +55,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+from gearjax.signals import kurtosis, order_spectrum
+
+from . import faults as ref_faults
+
+ROOT = Path(__file__).resolve().parents[2]       # the source tree (gearjax/reference/ is two levels down)
 SHARED_REF = ROOT.parent / "shared" / "reference" / "bgu-spur"
 TEST_REF = ROOT / "tests" / "data" / "bgu-spur"
 PRESET = "bgu_spur_17_38"
@@ -65,8 +72,7 @@ REPLAYS = ("s17_38_din7_seed11", "s17_38_slope9um", "s17_38_form11um")
 ECCENTRICITY = "s17_38_eccentricity20um"
 ECC_UM = 20.0
 N_DOMINANT = 5                 # dominant mesh harmonics whose first sidebands are compared
-FAULTS = ("s17_38_fault_tooth_breakage", "s17_38_fault_partial_face", "s17_38_fault_through_face",
-          "s17_38_fault_missing_tooth", "s17_38_fault_tooth_destruction")
+FAULTS = ref_faults.CASES
 NOT_EXPRESSIBLE = ()
 SIDEBANDS = ("mesh", "in_lower", "in_upper", "out_lower", "out_upper")
 KEYS = ("rms_vrt_rel_err", "rms_hrz_rel_err", "kurtosis_rel_err", "gms_max_rel_err", "force_rel_rms_diff")
@@ -101,9 +107,12 @@ def read_signal(ref_dir: Path, case: str, short: bool) -> np.ndarray:
 def order_table(x, z_p: int = 17, z_g: int = 38, n_harm: int = 20) -> np.ndarray:
     """(n_harm, 5) 0-peak amplitudes of a record of exactly one hunting cycle (z_g input
     revolutions) at mesh harmonic h and its first sidebands of the input and output shaft
-    (columns `SIDEBANDS`): rectangular window, every one on a bin."""
+    (columns `SIDEBANDS`): `gearjax.signals.order_spectrum` (rectangular window, mean
+    removed) of the record, whose bins are 1 / z_g input orders, so every one is on a bin."""
     x = np.asarray(x, np.float64)
-    amp = np.abs(np.fft.rfft(x - x.mean())) * 2.0 / x.size
+    if x.size % z_g:
+        raise ValueError(f"x has {x.size} samples, not a whole number of {z_g} input revolutions")
+    _, amp = order_spectrum(x, x.size // z_g)
     h = np.arange(1, n_harm + 1)[:, None]
     return amp[h * z_p * z_g + np.array([0, -z_g, z_g, -z_p, z_p])[None, :]]
 
@@ -121,22 +130,19 @@ def reference_orders(ref_dir: Path, case: str) -> np.ndarray:
     raise ValueError(f"no reference orders for {case} in {ref_dir} (run tests/tools/make_test_data_modulation.py)")
 
 
-def kurtosis(x) -> float:
-    """Pearson kurtosis (3 for a Gaussian), as the summaries' kurtosis_vrt."""
-    x = np.asarray(x, np.float64) - np.mean(x)
-    return float(np.mean(x**4) / np.mean(x**2) ** 2)
-
-
 def rel(a, b):
+    """a / b - 1 as a float (None where either is None)."""
     return None if a is None or b is None else float(a) / float(b) - 1.0
 
 
 class Comparison:
-    """Runs the cases (simulators built once per duration)."""
+    """Runs the cases (simulators built once per duration): `run(cases)` for all or some,
+    or one case by its method (`ideal`, `din7_seeds`, `replay`, `eccentricity`, `fault`).
+    ref_dir: the reference folder; short: 0.25 s against the short copies; draws: the DIN7
+    draws; conventions: "reference" (the preset's deviation conventions) or "physical"."""
 
     def __init__(self, ref_dir: Path = TEST_REF, short: bool = False, draws: int = 10,
                  conventions: str = "reference"):
-        import gearjax  # noqa: F401  (float64)
         from gearjax.mesh.deviations import DeviationConventions
         from gearjax.presets import deviation_conventions_for
         from gearjax.presets import get_preset, get_train, gms_options_for
@@ -158,6 +164,7 @@ class Comparison:
         self._gms_max = None
 
     def simulator(self, duration_s: float):
+        """The vrt / hrz `Simulator` of a duration (built once)."""
         from gearjax.dynamics.simulate import Simulator
 
         if duration_s not in self._sims:
@@ -167,9 +174,11 @@ class Comparison:
 
     @property
     def duration_s(self) -> float:
+        """The simulated duration of the non-DIN7 cases [s]."""
         return SHORT_S if self.short else FULL_S
 
     def gms_max(self) -> float:
+        """The healthy GMS maximum over the mesh cycle [N/m] (computed once)."""
         if self._gms_max is None:
             from gearjax.mesh.gms import gms_cycle
 
@@ -196,12 +205,14 @@ class Comparison:
 
     # ------------------------------------------------------------------ cases
     def ideal(self) -> dict:
+        """`s17_38_ideal`: no deviations."""
         case = "s17_38_ideal"
         sim = self.simulator(self.duration_s)
         y = np.asarray(sim.run(SPEED_RPS, LOAD_NM))
         return self._entry(case, y, read_signal(self.ref_dir, case, self.short))
 
     def replay_deviations(self, case: str):
+        """The reference's deviation matrices of a replay case (`load_deviations`)."""
         from gearjax.mesh.deviations import load_deviations
 
         return load_deviations(self.ref_dir / f"{case}_errs_in_um.csv", geometry=self.cfg)
@@ -219,6 +230,8 @@ class Comparison:
         return np.asarray(exc.force(jnp.asarray(tau))), sig[:, 3]
 
     def replay(self, case: str) -> dict:
+        """A replay case (`REPLAYS`): the reference's own deviations, its error force compared
+        too (force_rel_rms_diff)."""
         from gearjax.mesh.excitation import deviation_excitation
 
         sig = read_signal(self.ref_dir, case, self.short)
@@ -256,16 +269,12 @@ class Comparison:
         return entry
 
     def fault(self, case: str) -> dict:
-        """A fault case (`scripts/compare_faults.py`): RMS / kurtosis as the other cases,
+        """A fault case (`gearjax.reference.faults`): RMS / kurtosis as the other cases,
         gms_max_rel_err of the faulty GMS over the fault period against the summary's, and
         the faulty GMS's pointwise and interval comparison against `<case>_gms_cycle.csv`."""
-        import importlib.util
-
         from gearjax.mesh.faults import faulty_gms
 
-        spec = importlib.util.spec_from_file_location("compare_faults", ROOT / "scripts" / "compare_faults.py")
-        cf = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(cf)
+        cf = ref_faults
         v = cf.vibration(case, self.ref_dir, self.short, {})
         k = np.asarray(faulty_gms(self.cfg, [cf.reference_fault(case)], self.opts, 1178).gms)
         s = read_summary(self.ref_dir, case)
@@ -290,6 +299,8 @@ class Comparison:
         return np.stack([np.std(r.channels["vertical"], axis=-1), np.std(r.channels["horizontal"], axis=-1)], -1)
 
     def din7_seeds(self) -> dict:
+        """`s17_38_din7_seeds`: the mean RMS of gearjax's DIN7 draws against the mean of the
+        reference's seeds, and both spreads."""
         seeds = np.loadtxt(self.ref_dir / "s17_38_din7_seeds.csv", delimiter=",", skiprows=1)
         ref_v, ref_h = seeds[:, 1], seeds[:, 2]
         v = self.din7_draws()
@@ -305,6 +316,8 @@ class Comparison:
                 "cv_vrt": cv, "ref_cv_vrt": ref_cv, "cv_ratio": None if cv is None else cv / ref_cv}
 
     def run(self, cases=None) -> dict:
+        """{"cases": {case: entry}, "not_expressible", "settings"} for the cases (default all).
+        ValueError for a case gearjax cannot express."""
         todo = ["s17_38_ideal", "s17_38_din7_seeds", *REPLAYS, ECCENTRICITY, *FAULTS] if cases is None else list(cases)
         out = {}
         for case in todo:
@@ -329,6 +342,7 @@ class Comparison:
 
 
 def table(result: dict) -> str:
+    """The printed table of a `Comparison.run` result: the KEYS in % per case."""
     def f(v):
         return "     -" if v is None else f"{100 * v:+6.2f}"
 
@@ -348,8 +362,19 @@ def table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def default_ref_dir() -> Path:
+    """../shared/reference/bgu-spur beside the source tree when it holds the summaries, else
+    the source tree's tests/data/bgu-spur (ValueError when neither exists: an installed wheel)."""
+    if (SHARED_REF / "s17_38_ideal_summary.txt").is_file():
+        return SHARED_REF
+    if TEST_REF.is_dir():
+        return TEST_REF
+    raise ValueError(f"no reference data in {SHARED_REF} or {TEST_REF}: pass --ref-dir")
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    """The command line (module docstring). Returns the exit status (2: bad input)."""
+    ap = argparse.ArgumentParser(prog="python -m gearjax.reference bgu", description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout (table to stderr)")
     ap.add_argument("--short", action="store_true", help="0.25 s against the short copies")
     ap.add_argument("--draws", type=int, default=10, help="DIN7 draws (default 10)")
@@ -361,8 +386,8 @@ def main(argv=None) -> int:
     if a.draws < 1:
         print(f"error: --draws {a.draws} is outside its valid range [1, inf)", file=sys.stderr)
         return 2
-    ref_dir = a.ref_dir or (SHARED_REF if (SHARED_REF / "s17_38_ideal_summary.txt").is_file() else TEST_REF)
     try:
+        ref_dir = a.ref_dir or default_ref_dir()
         res = Comparison(ref_dir, a.short, a.draws, a.conventions).run(a.case)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
