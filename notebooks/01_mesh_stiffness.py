@@ -24,7 +24,7 @@
 # 4. **Fig. 14** — the convergence test: GMS error vs slice width, and time vs slices per mm.
 #
 # Set `GEARJAX_FAST=1` for the small CI version (fewer slice widths). Set
-# `GEARJAX_FIG_DIR=<dir>` to save every figure as PNG (used by `scripts/reproduce_paper.py`).
+# `GEARJAX_FIG_DIR=<dir>` to save every figure as PNG (used by `studies/reproduce_paper.py`).
 
 # %%
 import time

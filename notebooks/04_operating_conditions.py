@@ -213,7 +213,7 @@ print(f"notebook time {time.time() - T0:.1f} s")
 # default for every preset but `bgu_spur_17_38`); the earlier verdict was measured with
 # modal damping of the absolute velocities (the group's model's convention, a viscous drag
 # on the rotation that acts like an extra, speed-proportional load). Both, full size, from
-# `python scripts/operating_conditions.py --frames elastic,absolute` (the study of this
+# `python studies/operating_conditions.py --frames elastic,absolute` (the study of this
 # notebook, same keys; 106 s and 91 s on 2 shared cores). The "absolute" column reproduces
 # the old verdict's numbers (ideal: identically; DIN7 within a few %: the profile-error
 # code has changed since).

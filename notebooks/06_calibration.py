@@ -22,7 +22,7 @@
 #
 # Steps: (1) the measured table; (2) the loads, and why one torque must be given; (3) the
 # geometry, by a profile scan; (4) a calibration run (`gearjax.calibrate`, `method="profile"`);
-# (5) the shipped fit `gearjax/data/phm09_fit.json` (made by `scripts/calibrate_phm09.py`):
+# (5) the shipped fit `gearjax/data/phm09_fit.json` (made by `studies/calibrate_phm09.py`):
 # fitted RMS, load ratios, order amplitudes, identifiability and leave-one-speed-out.
 #
 # `GEARJAX_FAST=1`: a two-point scan and a 1-iteration fit on short signals at two of the

@@ -1,6 +1,7 @@
 """Bounded, load-aware calibration of `phm09_helical` to the measured PHM09 helical-1 table
 (issue 17 items 2-4): RMS and mesh-order amplitudes of both accelerometers at 30/40/50 Hz
-and both load labels; geometry by a profile scan; load ratios; leave-one-speed-out.
+and both load labels; geometry by a profile scan; load ratios; leave-one-speed-out
+(docs/calibration.md, "PHM09 (helical 1) fit"; `make calibrate`).
 
 Measured: gearjax/data/phm09_measured.csv (rms_g: mean removed, 0-33 kHz; amp_oK: order
 amplitudes, g 0-peak, at input-shaft order K; amp_oK_m1/_p1 are orders K -/+ 1). Targets:

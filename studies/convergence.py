@@ -4,7 +4,8 @@ GMS error (max over the mesh cycle of |GMS - GMS_ref| / mean GMS_ref) against th
 width 10-1000 um ("paper" mode, Table-1 masks) and against the number of k'(lam)
 evaluation points ("smooth" mode), with the compute time per GMS against slices per mm.
 The reference is the smooth-mode integral on a 4097-point profile table.
-Writes out/convergence/convergence.csv and convergence.png.
+Writes out/convergence/convergence.csv and convergence.png. Backs README.md, "Performance"
+(the GMS convergence row).
 
     python studies/convergence.py [--out out/convergence] [--n-points 256]
 """

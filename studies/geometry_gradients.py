@@ -1,4 +1,5 @@
-"""How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1).
+"""How far the pointwise geometry gradient through the solver can be trusted (issue 17 item 1;
+docs/calibration.md, "Method": the gradients through the solver).
 
 Usage: python studies/geometry_gradients.py [--params module_mm,helix_angle_deg] [--half-width 2e-3]
        [--points 9] [--configs default,refined] [--grade 7] [--channel mesh_force_0] [--fd-steps 1e-4,1e-3]

@@ -1,4 +1,5 @@
-"""The moving load centre against the fixed one (`Simulator(load_centre=...)`).
+"""The moving load centre against the fixed one (`Simulator(load_centre=...)`; docs/faults.md,
+"Helical: the load centre moves across the face", and README.md).
 
 Usage: python studies/load_centre.py [--json] [--duration 0.1]
 

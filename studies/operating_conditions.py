@@ -1,6 +1,7 @@
 #!/usr/bin/env python
 """Notebook 04's operating-condition study (paper Sec. 3.3, Fig. 15) in one or more damping
-frames, with the numbers behind the paper's three conclusions (issue 17 item 0).
+frames, with the numbers behind the paper's three conclusions (issue 17 item 0; docs/notebooks.md,
+"Timed full-size run of notebook 04").
 
 The study is the notebook's full size: `khk`, vertical channel, 6 speeds (15-100 rps) x
 7 loads (5-350 N m), ideal + DIN7 (3 draws, keys fold_in(fold_in(key(2024), d), i)),

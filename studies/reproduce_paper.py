@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Regenerate every figure of the tutorial notebooks as PNG files.
+"""Regenerate every figure of the tutorial notebooks as PNG files (docs/notebooks.md; `make reproduce`).
 
     python studies/reproduce_paper.py [--fast] [--out out/figures] [--only 01 04]
 
