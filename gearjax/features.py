@@ -19,11 +19,14 @@ or tooth counts (only ratios, normalised orders and dimensionless indicators):
   - peak_tooth: the largest tooth-long window's mean power of d / d's mean power (a
     local fault concentrates d on one tooth's passage: 1 for stationary d, up to z_w);
 - record (prefix "record_"): kurtosis and crest factor of the whole record (mean
-  removed);
+  removed, band-limited);
 - spectrum_b00..: the record's order spectrum (pinion-shaft angle, whole record) in
   bins of `bin_width` mesh orders from 0 to `max_mesh_order`: each bin's share of the
-  spectrum's power, as log10 (share + 1e-12).
+  spectrum's power, as log10 (share + 1e-8) (-80 dB: a measured record's dynamic range).
 
+Every feature is computed from the record low-passed to `band_mesh_orders` mesh orders,
+order-tracked at a number of samples per revolution set by the tooth count alone: the
+same vibration sampled at 20 kHz or at 258.4 kHz gives the same features.
 Differentiable in x (JAX) for a constant speed (a float `speed_rps`); a speed per sample
 or a tach uses `gearjax.signals.angular_resample` (NumPy, cubic) for the order tracking.
 """
@@ -37,7 +40,7 @@ import numpy as np
 
 from . import _checks
 from . import signals as S
-from .diagnostics import indicators_of_tsa_jnp, kurtosis_jnp, regular_mask, resample_constant_speed_jnp, tsa_jnp
+from .diagnostics import indicators_of_tsa_jnp, kurtosis_jnp, regular_mask, tsa_jnp
 
 __all__ = ["features", "feature_names", "feature_vector"]
 
@@ -59,11 +62,49 @@ def _n_bins(bin_width, max_mesh_order) -> int:
     return int(round(mx / bw))
 
 
-def _spr(z: int, fs: float, shaft_rps: float) -> int:
-    """Samples per revolution of a shaft: a power of two >= 8 z (mesh harmonics and their
-    sidebands below the Nyquist order) and >= fs / speed (the record's whole band)."""
-    need = max(8 * z, fs / shaft_rps, 256)
+def _spr(z: int, band: float) -> int:
+    """Samples per revolution of a shaft of z teeth: a power of two >= 2.5 (band + 1) z
+    (the low-pass's stop order below the Nyquist order with a margin), at least 256; not a function
+    of fs, so a record gives the same features at any sampling rate."""
+    need = max(2.5 * (band + 1.0) * z, 256)
     return 1 << int(math.ceil(math.log2(need) - 1e-12))
+
+
+def _lowpass(x, fs: float, f_cut: float, f_stop: float, up: int):
+    """x (..., T) low-passed, zero phase and linear in x: its DFT lines kept up to f_cut
+    [Hz], removed above f_stop, a raised cosine between; returned `up` times oversampled
+    ((..., up T) at up fs: the band-limited interpolant, exact), so that the order
+    tracking's cubic interpolation sees at least 256 samples per period of f_stop."""
+    T = x.shape[-1]
+    f = np.fft.rfftfreq(T, 1.0 / fs)
+    keep = np.where(f <= f_cut, 1.0, np.where(f >= f_stop, 0.0,
+                                               0.5 * (1 + np.cos(np.pi * (f - f_cut) / (f_stop - f_cut)))))
+    if T % 2 == 0 and up > 1:
+        keep[-1] *= 0.5                 # the Nyquist line of an even record splits between +-fs/2
+    if isinstance(x, np.ndarray):
+        return np.fft.irfft(np.fft.rfft(x, axis=-1) * keep, n=up * T, axis=-1) * up
+    return jnp.fft.irfft(jnp.fft.rfft(x, axis=-1) * keep, n=up * T, axis=-1) * up
+
+
+def _resample(x, fs: float, shaft_rps: float, spr: int, t0: float, t1: float):
+    """x (..., T) at fs [Hz] at uniform angles of a shaft at a constant speed [rps], from
+    time t0 [s] on: (..., n_rev spr), n_rev the whole revolutions before t1 [s] (inside the
+    record). Keys' cubic convolution (a = -1/2;
+    Keys 1981, IEEE Trans. ASSP 29:1153), interpolation error O((f / fs)^4) for a line at
+    f, where the linear one's O((f / fs)^2) aliases into the angle domain; linear in x."""
+    T = x.shape[-1]
+    n_rev = int(math.floor((t1 - t0) * shaft_rps + 1e-9))
+    u = (t0 + np.arange(n_rev * spr) / spr / shaft_rps) * fs      # fractional sample index
+    i = np.floor(u).astype(np.int64)
+    t = u - i
+
+    def k(d):           # Keys' kernel at distance d
+        d = np.abs(d)
+        return np.where(d <= 1, 1.5 * d**3 - 2.5 * d**2 + 1, np.where(d < 2, -0.5 * d**3 + 2.5 * d**2 - 4 * d + 2, 0.0))
+    idx = np.clip(np.stack([i - 1, i, i + 1, i + 2]), 0, T - 1)   # the first interval: its left neighbour repeated
+    w = np.stack([k(t + 1), k(t), k(1 - t), k(2 - t)])
+    xs = x[..., idx]                                              # (..., 4, n)
+    return jnp.sum(xs * w, -2) if not isinstance(x, np.ndarray) else np.sum(xs * w, -2)
 
 
 def _wheel(xa, spr: int, z: int) -> dict:
@@ -95,17 +136,22 @@ def _wheel(xa, spr: int, z: int) -> dict:
 
 
 def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None, pulses_per_rev: int = 1,
-             bin_width: float = 0.1, max_mesh_order: float = 3.5) -> dict:
+             band_mesh_orders: float = 5.5, bin_width: float = 0.1, max_mesh_order: float = 3.5) -> dict:
     """Features (module doc) of the record x ((T,) or (k, T): k records of one machine) at
     fs_hz [Hz]; speed_rps: the pinion (input) shaft's speed [rps], a float (constant,
     differentiable path) or one value per sample; or tach: its pulse train ((T,),
     `pulses_per_rev` rising edges per pinion revolution). z_pinion, z_gear: tooth counts.
     Returns {name: array (k,) or scalar} in the order of `feature_names`; the record must
-    cover at least 2 revolutions of the gear."""
+    cover at least 2 revolutions of the gear. band_mesh_orders: the record is low-passed
+    to that many mesh orders first (at the mean mesh frequency; fs_hz must exceed twice
+    it, plus one mesh order of raised-cosine edge), so the features of one machine's
+    vibration are the same at any sampling rate."""
     zp = _checks.integer("z_pinion", z_pinion, 5, 1000)
     zg = _checks.integer("z_gear", z_gear, 5, 1000)
     fs = _checks.number("fs_hz", fs_hz, 0.0, None, lo_open=True, unit="Hz")
     n_bins = _n_bins(bin_width, max_mesh_order)
+    band = _checks.number("band_mesh_orders", band_mesh_orders, max_mesh_order, 20.0, unit="mesh orders",
+                          note="at least max_mesh_order")
     xa = jnp.asarray(x, jnp.float64) if not isinstance(x, np.ndarray) else np.asarray(x, np.float64)
     if xa.ndim not in (1, 2) or xa.shape[-1] < 16:
         raise ValueError(f"x must have shape (T,) or (k, T) with T >= 16, got {tuple(xa.shape)}")
@@ -135,26 +181,57 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
     gear_revs = (T - 1) / fs * mean_sp * zp / zg
     if gear_revs < 2.0:
         raise ValueError(f"x covers {gear_revs:.3g} revolutions of the gear; features need at least 2")
+    f_cut, f_stop = band * zp * mean_sp, (band + 1.0) * zp * mean_sp
+    if fs <= 2.0 * f_stop:
+        raise ValueError(f"fs_hz = {fs:g} must exceed twice the band's edge ({band:g} + 1 mesh orders at "
+                         f"{zp * mean_sp:g} Hz mesh frequency: {f_stop:g} Hz)")
+    # tapered to zero over the first and last 2 mesh periods (a raised cosine), so that the
+    # DFT's periodic extension of the record is smooth and the filter's ringing stays near
+    # the ends, which are dropped below
+    t = np.arange(T) / fs
+    t_taper = 2.0 / (f_stop - f_cut)
+    edge = np.minimum(t, t[-1] - t) / t_taper
+    taper = np.where(edge >= 1.0, 1.0, 0.5 * (1 - np.cos(np.pi * np.clip(edge, 0.0, 1.0))))
+    up = max(1, int(math.ceil(256.0 * f_stop / fs)))
+    xa = _lowpass(xa * taper, fs, f_cut, f_stop, up)
+    fs, T = fs * up, T * up
+    if not constant:
+        prof = np.repeat(prof, up)
+    # the ends ring (the DFT filters the record as if it were periodic): the order tracking
+    # starts t_edge = 4 / (f_stop - f_cut) (4 mesh periods) after the first sample and
+    # ends as long before the last, where the edge's ringing has decayed (a time, not a
+    # sample count: the same stretch of the vibration at every sampling rate)
+    t_edge = 4.0 / (f_stop - f_cut)
+    t_end = (T - 1) / fs - t_edge
+    if (t_end - t_edge) * mean_sp * zp / zg < 2.0:
+        raise ValueError(f"x covers too few revolutions of the gear: features need at least 2 after dropping "
+                         f"{t_edge * 1e3:.3g} ms (4 mesh periods) at each end")
+    i0, i1 = int(math.ceil(t_edge * fs)), int(math.floor(t_end * fs)) + 1
+    if not constant:
+        xa, prof = xa[..., i0:i1], prof[i0:i1]
 
     def angle(ratio, spr):
         if constant:
-            return resample_constant_speed_jnp(xa, fs, sp * ratio, spr)
+            return _resample(xa, fs, sp * ratio, spr, t_edge, t_end)
         rows = np.atleast_2d(np.asarray(xa))
-        r = [S.angular_resample(row, fs, speed_hz=prof * ratio, samples_per_rev=spr).x for row in rows]
+        r = [S.angular_resample(row, fs, speed_hz=prof * ratio, samples_per_rev=spr, antialias=False).x
+             for row in rows]
         n = min(len(a) for a in r)
         out = np.stack([a[:n] for a in r])
         return jnp.asarray(out if np.ndim(xa) == 2 else out[0])
 
     out = {}
     for name, z, ratio in (("pinion", zp, 1.0), ("gear", zg, zp / zg)):
-        spr = _spr(z, fs, mean_sp * ratio)
+        spr = _spr(z, band)
         for k, v in _wheel(angle(ratio, spr), spr, z).items():
             out[f"{name}_{k}"] = v
-    r = xa - jnp.mean(xa, -1, keepdims=True)
+    if constant:
+        xa = xa[..., i0:i1]
+    r = xa - jnp.mean(xa, -1, keepdims=True)          # the band-limited record, its ends dropped
     out["record_kurtosis"] = kurtosis_jnp(r)
     out["record_crest"] = jnp.max(jnp.abs(r), -1) / jnp.sqrt(jnp.mean(r**2, -1))
     # the order spectrum of the pinion-angle record, in mesh-order bins
-    spr = _spr(zp, fs, mean_sp)
+    spr = _spr(zp, band)
     a = angle(1.0, spr)
     a = a - jnp.mean(a, -1, keepdims=True)
     power = jnp.abs(jnp.fft.rfft(a, axis=-1)) ** 2
@@ -163,7 +240,7 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
     b = np.floor(mesh_orders / (max_mesh_order / n_bins)).astype(int)
     for i in range(n_bins):
         sel = np.flatnonzero((b == i) & (np.arange(b.size) > 0))
-        out[f"spectrum_b{i:02d}"] = jnp.log10(jnp.sum(power[..., sel], -1) / total + 1e-12)
+        out[f"spectrum_b{i:02d}"] = jnp.log10(jnp.sum(power[..., sel], -1) / total + 1e-8)
     return out
 
 

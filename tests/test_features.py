@@ -24,9 +24,9 @@ def test_amplitude_modulated_mesh_tone_closed_form():
     """(1 + m cos(gear angle)) sin(z_g gear angle) on the gear's TSA: harmonic amplitude 1,
     sidebands z_g +- 1 of m / 2 each, so mesh_h1 = 1 / sqrt(1/2 + m^2/4) and the sidebands'
     share (m / sqrt 2) / sqrt(1 + m^2 / 2); on the pinion's TSA the modulation (not
-    synchronous with the pinion) averages out: its share is small. Achieved: 2.6e-8 and
-    1e-9 relative (the linear order tracking attenuates the three lines alike): asserted at
-    1e-6, the floor for round-off across CPUs."""
+    synchronous with the pinion) averages out: its share is small. Achieved: 1.5e-11 and
+    7e-13 relative (band-limited, oversampled, cubic order tracking): asserted at 1e-6,
+    the floor for round-off across CPUs."""
     m = 0.3
     f = features(_am(m), FS, SP, ZP, ZG)
     assert float(f["gear_mesh_h1"]) == pytest.approx(1 / math.sqrt(0.5 + m**2 / 4), rel=1e-6)
@@ -38,22 +38,21 @@ def test_amplitude_modulated_mesh_tone_closed_form():
 
 
 def test_local_gear_fault_shows_on_the_gear():
-    """A short impulse once per gear revolution (one gear tooth) on a mesh tone with noise:
-    the gear's TSA keeps it (fm4 and peak_tooth well above a Gaussian's 3 and 1.x), the
-    pinion's averages it out; two records at once give the features of each."""
+    """A local fault on one gear tooth: the mesh tone loses half its amplitude for one
+    tooth's passage once per gear revolution (noise added). The gear's TSA keeps it: fm4
+    and peak_tooth well above a Gaussian difference signal's (3 and about 2); the pinion's
+    averages it out (17:38: not synchronous); two records at once give each one's."""
     rng = np.random.default_rng(0)
+    gear_angle = np.mod(F_GEAR * T, 1.0)
+    dip = np.exp(-0.5 * ((gear_angle - 0.3) * ZG / 0.4) ** 2)           # about one tooth wide
     base = np.sin(2 * np.pi * F_MESH * T) + 0.05 * rng.standard_normal(T.size)
-    hit = np.zeros_like(T)
-    for k in range(5):
-        i = int(round((k + 0.3) / F_GEAR * FS))
-        if i + 40 < T.size:
-            hit[i:i + 40] += 2.0 * np.hanning(40) * np.sin(2 * np.pi * 3000 * np.arange(40) / FS)
-    f = features(np.stack([base, base + hit]), FS, SP, ZP, ZG)
+    faulty = np.sin(2 * np.pi * F_MESH * T) * (1 - 0.5 * dip) + 0.05 * rng.standard_normal(T.size)
+    f = features(np.stack([base, faulty]), FS, SP, ZP, ZG)
     healthy, faulty = ({k: float(v[i]) for k, v in f.items()} for i in (0, 1))
     assert faulty["gear_fm4"] > 10 and healthy["gear_fm4"] < 4
     assert faulty["gear_peak_tooth"] > 3 * healthy["gear_peak_tooth"]
     assert faulty["pinion_fm4"] < faulty["gear_fm4"] / 2
-    assert faulty["record_kurtosis"] > healthy["record_kurtosis"]
+    assert faulty["gear_sideband_h1"] > 5 * healthy["gear_sideband_h1"]
 
 
 def test_gradient_in_x_matches_finite_differences():
@@ -74,7 +73,7 @@ def test_gradient_in_x_matches_finite_differences():
 def test_tach_path_agrees_with_the_constant_speed_path():
     """A 1-pulse-per-revolution tach of the same constant speed: the cubic order tracking
     of the tach path against the linear one of the constant path, the closed-form
-    features within 1e-6 (achieved 1.4e-10 .. 2.5e-8)."""
+    features within 1e-6 (achieved 1.1e-13 .. 8.8e-12)."""
     x = _am(0.3)
     tach = (np.mod(SP * T, 1.0) < 0.5).astype(float)
     a, b = features(x, FS, SP, ZP, ZG), features(x, FS, z_pinion=ZP, z_gear=ZG, tach=tach)
@@ -90,3 +89,28 @@ def test_bad_input_named(kw, name):
     args = dict(x=_am(0.1), fs_hz=FS, speed_rps=SP, z_pinion=ZP, z_gear=ZG) | kw
     with pytest.raises(ValueError, match=name):
         features(**args)
+
+
+def test_the_sampling_rate_does_not_change_the_features():
+    """The same vibration at 20 kHz and at 258.4 kHz (the group's rate), what an
+    anti-aliased acquisition records at each (a 30 kHz line only at 258.4 kHz): a mesh tone
+    modulated once per gear revolution with a one-tooth dip, and a line at 2.5 mesh orders.
+    After the band limit every feature agrees: the indicators and ratios within 4e-5
+    relative (achieved 1.8e-5, the gear's third mesh harmonic, nearly absent here: the
+    cubic order tracking at 256 samples per period of the band's edge, and the 30 kHz
+    line's leakage), the log10 spectrum bins within 1e-3 (0.23 % of a bin's power;
+    achieved 5.1e-4 in the emptiest bin, 7e-8 of the power at 3.4-3.5 mesh orders).
+    2x the achieved."""
+    def rec(fs):
+        t = np.arange(int(fs * 0.5)) / fs
+        ga = np.mod(F_GEAR * t, 1.0)
+        dip = np.exp(-0.5 * ((ga - 0.3) * ZG / 0.4) ** 2)
+        return ((1 + 0.3 * np.cos(2 * np.pi * F_GEAR * t)) * np.sin(2 * np.pi * F_MESH * t) * (1 - 0.3 * dip)
+                + (0.2 * np.sin(2 * np.pi * 30_000.0 * t) if fs > 60_000 else 0.0)
+                + 0.05 * np.sin(2 * np.pi * 2.5 * F_MESH * t + 0.3))
+    a, b = features(rec(20_000.0), 20_000.0, SP, ZP, ZG), features(rec(258_400.0), 258_400.0, SP, ZP, ZG)
+    for k in a:
+        if k.startswith("spectrum"):
+            assert float(b[k]) == pytest.approx(float(a[k]), abs=1e-3), k
+        else:
+            assert float(b[k]) == pytest.approx(float(a[k]), rel=4e-5), k
