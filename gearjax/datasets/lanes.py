@@ -115,45 +115,46 @@ def _modulation(spec, sim, L, keys, lookup) -> list:
 
 
 @eqx.filter_jit
-def _table(parts, tau):
-    return sum(jax.vmap(lambda e: e.force(tau))(p) for p in parts)
+def _tabulated(exc, n_per_mesh: int, periods: int):
+    """A batched excitation (leading axis: lanes) as batched `PeriodicForce` tables over
+    `periods` mesh periods (`AbstractExcitation.tabulate`)."""
+    return jax.vmap(lambda e: e.tabulate(n_per_mesh, periods))(exc)
 
 
-def _fault_gms(spec, sim, entry, L):
-    """(BatchedGMS of the first mesh, the fault's force as a batched PeriodicForce or None)."""
+def _fault_gms(spec, sim, entry, L, lookup: str = "mesh"):
+    """(BatchedGMS of the first mesh, the fault's force as a batched PeriodicForce looked
+    up by `lookup`, or None)."""
     from ..dynamics.modal import BatchedGMS
-    from ..dynamics.ode import PeriodicForce
+    from ..mesh.excitation_base import PeriodicForce
 
     st = sim.train.stages[0]
     vals = {k: np.asarray(L[f"fault_{k}"], np.float64) for k, _ in entry.random}
     g, f, P = gms_tables(st, entry, vals, len(L["sample"]))
-    force = PeriodicForce(values=jnp.asarray(f), n_per_mesh=N_PHASE, lookup="mesh") if np.any(f != 0) else None
+    force = PeriodicForce(values=jnp.asarray(f), n_per_mesh=N_PHASE, lookup=lookup) if np.any(f != 0) else None
     return BatchedGMS.from_tables(g, n_periods=P), force
 
 
 def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarray:
     """Signals (W, channels, T) float64 of one block of lanes (labels L, draw keys)."""
+    from ..mesh.excitation_base import combine
     from ..mesh.modulation import stage_lookup
-    from ..dynamics.ode import PeriodicForce
 
     train = sim.train
     exc = _profile(spec, sim, L["grade"], keys)
+    base = exc[0] if exc is not None else None
+    lookup = base.lookup if base is not None else stage_lookup(train.stages[0])
     gms, fforce = None, None
     if entry is not None and entry.random:
         # random sizes: per-lane GMS tables and fault force (the simulator's and the
         # solver's own fault force, that of the nominal sizes, is left out)
-        bg, fforce = _fault_gms(spec, sim, entry, L)
+        bg, fforce = _fault_gms(spec, sim, entry, L, lookup)
         gms = (bg,) + (None,) * (len(train.stages) - 1)
         solver = eqx.tree_at(lambda s: s.fault_forces, solver, (None,) * len(train.stages),
                              is_leaf=lambda x: x is None)
-    base = exc[0] if exc is not None else None
-    lookup = getattr(base, "lookup", None) or stage_lookup(train.stages[0])
     parts = _modulation(spec, sim, L, keys, lookup) + ([fforce] if fforce is not None else [])
     if parts:
         H = math.lcm(train.stages[0].geometry.teeth_pinion, train.stages[0].geometry.teeth_gear)
-        tau = jnp.arange(H * N_TABLE, dtype=jnp.float64) / N_TABLE
-        vals = _table(tuple(parts) + ((base,) if base is not None else ()), tau)
-        total = PeriodicForce(values=vals, n_per_mesh=N_TABLE, lookup=lookup)
+        total = _tabulated(combine(parts + [base]), N_TABLE, H)
         exc = (total,) + (tuple(exc[1:]) if exc is not None else (None,) * (len(train.stages) - 1))
     sp, ld = operating_lanes(spec, sim, L, keys)        # (W,) numbers, or lists of profiles (etdrk4)
     if any(k in L for k in RIG_KEYS) or spec.lane_geometry_keys:
@@ -264,7 +265,7 @@ def _lane_forces(spec, solver, forces, stage):
     differ, e.g. another slice count, or the modal solver tabulates them anyway) each
     tabulated over the hunting period at GEOMETRY_TABLE points per mesh (`ModalSolver`'s
     "auto" table: the same values it would use)."""
-    from ..dynamics.ode import PeriodicForce
+    from ..mesh.excitation_base import PeriodicForce
     from ..mesh.modulation import stage_lookup
 
     drawn = [f for f in forces if f is not None]
@@ -277,8 +278,8 @@ def _lane_forces(spec, solver, forces, stage):
         full = [f if f is not None else drawn[0].scaled(0.0) for f in forces]
         return jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *full)
     H = math.lcm(stage.geometry.teeth_pinion, stage.geometry.teeth_gear)
-    tau = jnp.arange(H * GEOMETRY_TABLE, dtype=jnp.float64) / GEOMETRY_TABLE
-    vals = [np.zeros((1, tau.size)) if f is None else np.asarray(_table((f,), tau)) for f in forces]
+    vals = [np.zeros((1, H * GEOMETRY_TABLE)) if f is None else np.asarray(_tabulated(f, GEOMETRY_TABLE, H).values)
+            for f in forces]
     return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=GEOMETRY_TABLE,
                          lookup=stage_lookup(stage))
 

@@ -13,8 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _checks
-from ..mesh.modulation import (PITCH_STREAM, Eccentricity, EccentricityForce, PitchErrorSpec, combine_excitations,
-                               draw_pitch_deviations, pitch_excitation, stage_lookup)
+from ..mesh.excitation_base import combine
+from ..mesh.modulation import (PITCH_STREAM, Eccentricity, EccentricityForce, PitchErrorSpec, draw_pitch_deviations,
+                               pitch_excitation, stage_lookup)
 from ..mesh.gms import gms_cycle
 from ..random import check_seed, draw_keys
 from .assembly import mesh_vectors
@@ -94,22 +95,22 @@ def modulated_excitations(sim, draws: int = 1, *, spec=None, eccentricity: Optio
     else:
         base = sim.draw_excitations(keys, spec) if spec is not None else None
         base = tuple(base) if base is not None else (None,) * len(train.stages)
+    lookup = base[stage].lookup if base[stage] is not None else None
     extra = []
     if eccentricity is not None and not eccentricity.is_zero:
         ecc = eccentricity_excitation(train, eccentricity, stage, load_nm=load_nm,
-                                      lookup=getattr(base[stage], "lookup", None))
+                                      lookup=lookup)
         extra.append(jax.tree_util.tree_map(lambda v: jnp.broadcast_to(v, (draws,) + jnp.shape(v)), ecc))
     if pitch is not None:
         pkeys = jax.vmap(lambda k: jax.random.fold_in(k, PITCH_STREAM))(keys)
         P, G = jax.vmap(lambda k: draw_pitch_deviations(k, st.geometry, pitch))(pkeys)
         if float(jnp.max(jnp.abs(P))) > 0 or float(jnp.max(jnp.abs(G))) > 0:
             conv = st.deviations
-            lk = getattr(base[stage], "lookup", None)
-            if lk is not None and conv is not None and conv.excitation_phase != lk:
-                conv = dataclasses.replace(conv, excitation_phase=lk)
+            if lookup is not None and conv is not None and conv.excitation_phase != lookup:
+                conv = dataclasses.replace(conv, excitation_phase=lookup)
             extra.append(pitch_excitation(st.geometry, P, G, st.gms, conv))
     out = list(base)
-    out[stage] = combine_excitations(base[stage], *extra)
+    out[stage] = combine((base[stage], *extra))
     if all(e is None for e in out):
         return None
     return tuple(out)

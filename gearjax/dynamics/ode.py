@@ -12,36 +12,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from .._interp import periodic_interp
+from ..mesh.excitation_base import PeriodicForce
 from .assembly import System
 from .speed import LoadProfile, SpeedProfile
 
-__all__ = ["PeriodicForce", "OdeModel", "static_equilibrium"]
-
-
-class PeriodicForce(eqx.Module):
-    """A mesh excitation tabulated over its period (e.g. the hunting period): force(tau)
-    [N] by linear interpolation on tau = k / n_per_mesh. One gather per evaluation, so
-    a batched solve does not pay the per-pair, per-tooth lookups at every stage."""
-
-    values: jnp.ndarray                       # (period * n_per_mesh,)
-    n_per_mesh: int = eqx.field(static=True)
-    lookup: str = eqx.field(static=True, default="mesh")   # phase it is looked up by (OdeModel)
-
-    @staticmethod
-    def from_excitation(exc, n_per_mesh: int = 128) -> "PeriodicForce":
-        """Tabulate a `MeshExcitation` (works under vmap); keeps its lookup phase."""
-        tau = jnp.arange(exc.hunting_period * n_per_mesh, dtype=jnp.float64) / n_per_mesh
-        return PeriodicForce(values=exc.force(tau), n_per_mesh=n_per_mesh,
-                             lookup=getattr(exc, "lookup", "mesh"))
-
-    def scaled(self, s):
-        """The same table multiplied by s (scalar or (B,) per draw)."""
-        s = jnp.asarray(s, jnp.float64)
-        return eqx.tree_at(lambda e: e.values, self, self.values * (s[..., None] if s.ndim else s))
-
-    def force(self, tau):
-        return periodic_interp(self.values, tau * self.n_per_mesh)
+__all__ = ["PeriodicForce", "OdeModel", "static_equilibrium"]   # PeriodicForce: gearjax.mesh.excitation_base's
 
 
 class OdeModel(eqx.Module):
@@ -51,8 +26,8 @@ class OdeModel(eqx.Module):
     angle its integral); load_nm: brake torque [N m], a scalar or a `LoadProfile` (T(t));
     profile time t is the integration time (t = 0 at the start of the settling lead);
     excitations: one per
-    mesh, each an object with .force(tau) -> sum_n k_n e_n [N] (None = ideal profile),
-    looked up by the mesh phase of the stiffness, or, when its `lookup` attribute is
+    mesh, each an `AbstractExcitation` (.force(tau) -> sum_n k_n e_n [N]; None = ideal
+    profile), looked up by the mesh phase of the stiffness, or, when its `lookup` is
     "nominal", by the nominal phase of the motor angle (the group's model's convention
     for the error force: `gearjax.mesh.deviations.DeviationConventions`);
     contact_loss: clip the mesh force at 0 when the teeth separate.
@@ -118,7 +93,7 @@ class OdeModel(eqx.Module):
         model, which looks its error force up by the prescribed input angle while its
         stiffness follows the pinion's state; the two differ by the input shaft's twist)."""
         e = self.excitations[j]
-        if e is None or getattr(e, "lookup", "mesh") != "nominal":
+        if e is None or e.lookup != "nominal":
             return tau
         return self.system.meshes[j].nominal_phase(self.motor_angle(t))
 

@@ -44,7 +44,7 @@ from .._cache import BoundedCache
 from ..random import check_seed, draw_keys, stage_keys
 from .assembly import System, assemble, natural_frequencies, with_damping
 from .etdrk4 import ETDMatrices, etd_matrices, etd_squarings, integrate
-from .ode import OdeModel, PeriodicForce, static_equilibrium
+from .ode import OdeModel, static_equilibrium
 from .speed import LoadProfile, SpeedProfile, stack_profiles
 from .antialias import HALF_PERIODS, check_oversample, decimate_centred, fine_grid
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
@@ -336,7 +336,7 @@ class Simulator(eqx.Module):
         speed_rps [rps] and load_nm [N m]: scalars or a `SpeedProfile` / `LoadProfile`
         (validated by `simulate`, not here; profile time t = 0 at the start of the
         settling lead; a crowned mesh's loaded GMS is solved at the profile's mean torque);
-        excitations: one per stage (a `MeshExcitation` or `PeriodicForce`), or None for
+        excitations: one per stage (an `AbstractExcitation`, e.g. `MeshExcitation`), or None for
         ideal gears. A non-finite speed or load number is refused: a ValueError when it
         is concrete, `eqx.error_if` when traced (an error, or NaNs under EQX_ON_ERROR=nan)."""
         speed_rps = _finite("speed_rps", speed_rps, SpeedProfile)
@@ -564,7 +564,7 @@ def _per_draw(v, b: int):
 
 @eqx.filter_jit
 def _tabulate_jit(exc, n_per_mesh):
-    return jax.vmap(lambda e: PeriodicForce.from_excitation(e, n_per_mesh))(exc)
+    return jax.vmap(lambda e: e.tabulate(n_per_mesh))(exc)
 
 
 def _tabulate(exc, n_per_mesh: int):

@@ -62,6 +62,7 @@ from .._interp import wrap_int
 from .deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
                          _geometry_numbers, draw_with_args, e_wheel, profile_coordinates,
                          profile_draw_args, row_coordinates, row_positions)
+from .excitation_base import LOOKUPS, AbstractExcitation, period_grid
 from .geometry import GearPair, GearPairConfig
 from .stiffness import GMSOptions, StiffnessTable, default_n_pairs, paper_slices, stiffness_table
 
@@ -72,12 +73,8 @@ __all__ = ["MeshExcitation", "ExcitationQuadrature", "excitation_quadrature", "q
            "deviation_quadrature_for", "deviation_excitation", "profile_weights", "LOOKUPS",
            "apply_deviations", "default_n_lead", "train_excitations"]
 
-#: phases an excitation can be looked up by (`DeviationConventions.excitation_phase`)
-LOOKUPS = ("mesh", "nominal")
-
-
 @typing.final
-class MeshExcitation(eqx.Module):
+class MeshExcitation(AbstractExcitation):
     """Per-tooth excitation curves of a draw (pytree; vmappable over draws).
 
     P: (z_p, n) [N], pinion tooth i's force on the lam_lead grid linspace(0, lam_max, n);
@@ -106,6 +103,11 @@ class MeshExcitation(eqx.Module):
     def hunting_period(self) -> int:
         """lcm(z_p, z_g) [mesh periods]."""
         return math.lcm(self.z_p, self.z_g)
+
+    @property
+    def pair_curves(self) -> bool:
+        """True: the force is the sum of the engaged pairs' per-tooth curves P and G."""
+        return True
 
     def scaled(self, s):
         """The same excitation with its force tables multiplied by s (scalar, or one
@@ -709,12 +711,12 @@ def draw_excitations(keys, geometry: GearPairConfig, spec: ProfileErrorSpec = Pr
     return _batch(keys, profile_draw_args(geometry, spec), spec, quad, conv.excitation_phase)
 
 
-def force_over_hunting_period(exc: MeshExcitation, n_per_mesh: int = 64):
+def force_over_hunting_period(exc: AbstractExcitation, n_per_mesh: int = 64):
     """(tau, force): the excitation [N] at tau = k / n_per_mesh over one hunting period
     lcm(z_p, z_g) meshes (a power-of-two n_per_mesh makes tau + period exact)."""
     if isinstance(n_per_mesh, bool) or not isinstance(n_per_mesh, int) or not 1 <= n_per_mesh <= 100_000:
         raise ValueError(f"n_per_mesh = {n_per_mesh!r} is outside its valid range [1, 100000]")
-    tau = jnp.arange(exc.hunting_period * n_per_mesh, dtype=jnp.float64) / n_per_mesh
+    tau = period_grid(exc.hunting_period, n_per_mesh)
     return tau, exc.force(tau)
 
 

@@ -58,6 +58,7 @@ import numpy as np
 
 from .. import _checks
 from .._interp import periodic_interp
+from .excitation_base import AbstractExcitation, SumExcitation, combine
 
 __all__ = ["Eccentricity", "EccentricityForce", "SumExcitation", "PitchErrorSpec", "pitch_tolerances",
            "draw_pitch_deviations", "pitch_excitation", "combine_excitations", "stage_lookup", "PITCH_STREAM",
@@ -97,7 +98,7 @@ class Eccentricity:
 
 
 @typing.final
-class EccentricityForce(eqx.Module):
+class EccentricityForce(AbstractExcitation):
     """F(tau) = k_m(tau) delta_e(tau) [N] (module doc); a pytree, vmappable over draws.
 
     gms: (n_phase,) GMS over one mesh period [N/m]; e_m: (2,) eccentricities [m] of
@@ -116,6 +117,10 @@ class EccentricityForce(eqx.Module):
     @property
     def hunting_period(self) -> int:
         return math.lcm(*self.teeth)
+
+    @property
+    def pair_curves(self) -> bool:
+        return False
 
     def displacement(self, tau):
         """delta_e [m] at mesh phase(s) tau."""
@@ -144,34 +149,11 @@ def stage_lookup(st) -> str:
 
 
 # ---------------------------------------------------------------------- sums
-@typing.final
-class SumExcitation(eqx.Module):
-    """The sum of excitations of one mesh (each with .force(tau) [N]); all looked up by
-    the same phase (`lookup`)."""
-
-    parts: tuple
-    lookup: str = eqx.field(static=True, default="mesh")
-
-    def force(self, tau):
-        return sum(p.force(tau) for p in self.parts)
-
-
 def combine_excitations(*parts):
-    """One excitation from several of the same mesh (None entries dropped; None if all
-    are None; a single one is returned as is). Their lookups must agree."""
-    parts = tuple(p for p in parts if p is not None)
-    if not parts:
-        return None
-    if len(parts) == 1:
-        return parts[0]
-    lookups = {getattr(p, "lookup", "mesh") for p in parts}
-    if len(lookups) > 1:
-        raise ValueError(f"excitations looked up by different phases ({', '.join(sorted(lookups))}) cannot be summed; "
-                         f"build them with the same lookup")
-    flat = []
-    for p in parts:
-        flat.extend(p.parts if isinstance(p, SumExcitation) else (p,))
-    return SumExcitation(parts=tuple(flat), lookup=lookups.pop())
+    """`combine(parts)`: one excitation from several of the same mesh (None entries
+    dropped; None if all are None; a single one is returned as is). Their lookups must
+    agree."""
+    return combine(parts)
 
 
 # ---------------------------------------------------------------------- pitch deviations

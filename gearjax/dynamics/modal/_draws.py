@@ -8,7 +8,6 @@ curves jump (`excitation_has_jumps`).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any
 
 import equinox as eqx
@@ -17,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..._interp import wrap_int
+from ...mesh.excitation_base import PeriodicForce, combine, period_grid
 from ._events import BatchedGMS, _gms_value, _table_lookup
 
 
@@ -53,7 +53,7 @@ def _exc_mean(exc, B):
     pair engages per mesh period; the curves are linear between their lam points)."""
     if exc is None:
         return jnp.zeros(B)
-    if hasattr(exc, "P"):
+    if exc.pair_curves:
         n = exc.P.shape[-1]
         trap = lambda A: jnp.sum(A, -1) - 0.5 * (A[..., 0] + A[..., -1])
         dx = exc.eps_alpha * exc.lam_max / (n - 1)                           # (B,) per lam point
@@ -96,18 +96,16 @@ def _combine(md, d_ref0, cells):
     whose GMS has no jumps: its table gets dk d_ref (and the crowning offset) added, so f
     is one gather pair per sub-sample. Exact: the table's grid (n_per_mesh a multiple of
     the GMS table's points) holds every kink of the interpolated GMS."""
-    from ..ode import PeriodicForce
-
     e = md.exc
     if isinstance(md.gms, BatchedGMS):
         n_g, P = md.gms.table.shape[-1] // md.gms.n_periods, md.gms.n_periods
     else:
         n_g, P = md.gms.shape[-1] // md.periods, md.periods
     if (not isinstance(e, PeriodicForce) or md.exc_nominal or md.exc_events or cells
-            or e.n_per_mesh % n_g != 0 or (e.values.shape[-1] // e.n_per_mesh) % P != 0
+            or e.n_per_mesh % n_g != 0 or e.hunting_period % P != 0
             or (md.offset is not None and e.n_per_mesh % md.offset.shape[-1])):
         return md
-    tau = jnp.arange(e.values.shape[-1], dtype=jnp.float64) / e.n_per_mesh
+    tau = period_grid(e.hunting_period, e.n_per_mesh)
     B = e.values.shape[0]
     tt = jnp.broadcast_to(tau[:, None], (tau.shape[0], B))
     k, _ = _gms_value(md.gms, (), tt, md.periods)
@@ -122,20 +120,13 @@ def _with_fault_force(e, fault, B: int):
     """A batched excitation e (None, MeshExcitation or PeriodicForce) plus a tooth fault's
     displacement force (`gearjax.mesh.faults.FaultForce`, shared by the draws) as one
     batched `PeriodicForce` over lcm(e's period, the fault's) mesh periods, at the fault
-    table's points per mesh (e keeps its lookup phase)."""
-    from ..ode import PeriodicForce
-
+    table's points per mesh (e keeps its lookup phase: the fault's force is looked up by it)."""
     n = int(fault.n_per_mesh)
-    P = fault.values.shape[-1] // n
-    base = fault if fault.other is None else dataclasses.replace(fault, other=None)
     if e is None:
-        vals = jnp.broadcast_to(base.values, (B, base.values.shape[-1]))
+        vals = jnp.broadcast_to(fault.values, (B, fault.values.shape[-1]))
         return PeriodicForce(values=vals, n_per_mesh=n, lookup="mesh")
-    H = int(e.hunting_period) if hasattr(e, "P") else e.values.shape[-1] // e.n_per_mesh
-    L = H * P // math.gcd(H, P)
-    tau = jnp.arange(L * n, dtype=jnp.float64) / n
-    vals = jax.vmap(lambda ee: ee.force(tau))(e) + base.force(tau)[None]
-    return PeriodicForce(values=vals, n_per_mesh=n, lookup=getattr(e, "lookup", "mesh"))
+    f = dataclasses.replace(fault, lookup=e.lookup)
+    return jax.vmap(lambda ee: combine((ee, f)).tabulate(n))(e)
 
 
 def _is_concrete(x) -> bool:
@@ -145,7 +136,7 @@ def _is_concrete(x) -> bool:
 def excitation_has_jumps(exc) -> bool:
     """Whether a batched MeshExcitation's pair curves start or end at a nonzero force
     (spur pairs: yes; helical smooth-mode pairs grow from zero). Traced: assume yes."""
-    if exc is None or not hasattr(exc, "P"):
+    if exc is None or not exc.pair_curves:
         return False
     if not (_is_concrete(exc.P) and _is_concrete(exc.G)):
         return True
@@ -158,6 +149,4 @@ def excitation_has_jumps(exc) -> bool:
 def _tabulate(exc, n_per_mesh: int):
     """A batched MeshExcitation as batched `PeriodicForce` tables over its hunting period
     (traceable; the force is then one gather pair per evaluation)."""
-    from ..ode import PeriodicForce
-
-    return jax.vmap(lambda e: PeriodicForce.from_excitation(e, n_per_mesh))(exc)
+    return jax.vmap(lambda e: e.tabulate(n_per_mesh))(exc)

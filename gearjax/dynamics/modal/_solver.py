@@ -238,7 +238,7 @@ class ModalSolver(eqx.Module):
         out = []
         for e in excs:
             n = self.excitation_table
-            if e is None or not hasattr(e, "P"):
+            if e is None or not e.pair_curves:
                 n = None
             elif n == "auto":
                 n = 2048 if (not excitation_has_jumps(e) and e.hunting_period <= 128) else None
@@ -286,8 +286,8 @@ class ModalSolver(eqx.Module):
             ev = exc_events[j] if exc_events is not None else excitation_has_jumps(e)
             meshes.append(_MeshDraw(nu=speeds * float(m.speed_ratio) * float(m.teeth_driver),
                                     u_s0=us[:, m.phase_dof], gms=table, k_mean=k_mean, offset=offset, exc=e,
-                                    exc_events=bool(ev) and hasattr(e, "P"),
-                                    exc_nominal=e is not None and getattr(e, "lookup", "mesh") == "nominal",
+                                    exc_events=bool(ev) and e is not None and e.pair_curves,
+                                    exc_nominal=e is not None and e.lookup == "nominal",
                                     periods=int(getattr(m, "n_periods", 1))))
             ds_rows += [us @ m.h0, us @ m.h1]
             em = _exc_mean(e, B)
