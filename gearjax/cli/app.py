@@ -42,7 +42,7 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
     """gearjax: differentiable helical-gear vibration simulator."""
 
 
-COMMAND_MODULES = ("info", "gms", "errors", "simulate", "dataset", "analyze", "calibrate", "demo")
+COMMAND_MODULES = ("info", "gms", "errors", "simulate", "dataset", "analyze", "calibrate", "demo", "learn")
 
 
 class CLIError(Exception):

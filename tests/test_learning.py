@@ -1,0 +1,119 @@
+"""gearjax.classifier and the `train-classifier` / `classify` commands: training on
+features, the model file's round trip, classify's inputs and refusals (no model is
+shipped yet: docs/learning.md says why)."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gearjax.classifier import CLASSES, FaultClassifier, record_features, train
+from gearjax.cli.app import main
+from gearjax.features import feature_names
+
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "tests" / "data" / "bgu-spur"
+FS, SP, ZP, ZG = 20_000.0, 20.0, 17, 38
+T = np.arange(int(FS * 0.5)) / FS
+
+
+def _record(kind, rng):
+    """A mesh tone with noise; "local": one gear tooth's passage at half amplitude."""
+    x = np.sin(2 * np.pi * ZP * SP * T) + 0.05 * rng.standard_normal(T.size)
+    if kind == "local":
+        ga = np.mod(SP * ZP / ZG * T, 1.0)
+        x *= 1 - 0.5 * np.exp(-0.5 * ((ga - rng.random()) * ZG / 0.4) ** 2)
+    return x
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    """A model trained on 16 records of two classes (healthy tone, a local gear fault
+    labelled "breakage"), and the files of one record of each."""
+    rng = np.random.default_rng(0)
+    kinds = ["healthy", "local"] * 8
+    X = np.concatenate([record_features(_record(k, rng), FS, SP, ZP, ZG) for k in kinds])
+    y = np.array([0 if k == "healthy" else CLASSES.index("breakage") for k in kinds])
+    model = train(X, y, feature_names(), steps=300)
+    d = tmp_path_factory.mktemp("learn")
+    model.save(d / "m.npz")
+    for k in ("healthy", "local"):
+        np.savez(d / f"{k}.npz", vertical=_record(k, rng), fs_hz=FS, speed_rps=SP)
+    return model, d, X, y
+
+
+def test_training_separates_and_the_file_round_trips(toy):
+    """The two classes are learnt (training accuracy 1); the saved model gives the same
+    probabilities as the one in memory, to round-off."""
+    model, d, X, y = toy
+    assert np.array_equal(model.predict(X), y)
+    again = FaultClassifier.load(d / "m.npz")
+    np.testing.assert_allclose(again.predict_proba(X), model.predict_proba(X), rtol=1e-12, atol=1e-15)
+    assert again.classes == CLASSES and again.names == feature_names()
+
+
+def test_classify_prints_each_record(toy, capsys):
+    """`classify --json` on a minimal .npz of each kind: the class and probabilities the
+    API gives for the same record, and the fault decision."""
+    model, d, _, _ = toy
+    rc = main(["classify", str(d / "healthy.npz"), str(d / "local.npz"), "--model", str(d / "m.npz"),
+               "--teeth-pinion", str(ZP), "--teeth-gear", str(ZG), "--json"])
+    assert rc == 0
+    recs = json.loads(capsys.readouterr().out)["records"]
+    assert [r["class"] for r in recs] == ["healthy", "breakage"] and [r["fault"] for r in recs] == [False, True]
+    for r, k in zip(recs, ("healthy", "local")):
+        with np.load(d / f"{k}.npz") as z:
+            p = model.predict_proba(record_features(z["vertical"], FS, SP, ZP, ZG))[0]
+        np.testing.assert_allclose([r["probabilities"][c] for c in CLASSES], p, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("make,args,msg", [
+    (lambda d: np.savez(d / "x.npz", horizontal=np.zeros(10)), [], "no 'vertical' array"),
+    (lambda d: np.savez(d / "x.npz", vertical=np.zeros(20000)), [], "no fs_hz / speed_rps"),
+    (lambda d: (d / "x.npz").write_text("not a zip"), [], "not a readable .npz"),
+    (lambda d: np.savez(d / "x.npz", vertical=np.zeros(20000), fs_hz=FS, speed_rps=SP), ["--speed-rps", "-3"],
+     "--speed-rps"),
+    (lambda d: np.savez(d / "x.npz", vertical=np.zeros(20000), fs_hz=FS, speed_rps=SP), ["--model", "nope.npz"],
+     "--model nope.npz: no such file"),
+    (lambda d: np.savez(d / "x.npz", vertical=np.zeros(20000), fs_hz=FS, speed_rps=SP), [], "give --preset"),
+])
+def test_classify_refuses_bad_input_in_one_line(toy, tmp_path, capsys, make, args, msg):
+    model, d, _, _ = toy
+    make(tmp_path)
+    argv = ["classify", str(tmp_path / "x.npz"), "--model", str(d / "m.npz")] + args
+    if "--model" in args:
+        argv = ["classify", str(tmp_path / "x.npz")] + args
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0], err
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["--holdout", "0.95"], "--holdout"),
+    (["--spec", "missing.toml"], "--spec missing.toml: file does not exist"),
+    (["--test-spec", "speeds"], "--test-spec speeds: give NAME=SPEC.toml"),
+    (["--out", "m.txt"], "--out m.txt"),
+])
+def test_train_classifier_refuses_before_any_work(tmp_path, capsys, monkeypatch, args, msg):
+    """One line, exit 2, nothing written, before any simulation."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text((ROOT / "scripts" / "specs" / "classifier" / "spur_modal.toml").read_text())
+    argv = ["train-classifier", "--spec", "s.toml", "--out", "m.npz"]
+    for k, v in zip(args[::2], args[1::2]):
+        if k in argv:
+            argv[argv.index(k) + 1] = v
+        else:
+            argv += [k, v]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_training_set_refuses_a_spec_without_faults():
+    from gearjax.classifier import training_set
+    from gearjax.datasets import DatasetSpec
+    from tiny_spec import TINY
+
+    with pytest.raises(ValueError, match="no faults axis"):
+        training_set([DatasetSpec.from_toml(TINY)])
