@@ -198,7 +198,7 @@ def test_cracked_section_against_independent_quadrature(which):
     """Per term and contact position, the production's quadrature against quad, for 3
     depths x 3 angles on the gear (3 depth/angle pairs on the pinion), a 1e-6 mm crack and
     the healthy tooth; the
-    section faults.py builds (its total, bending + shear + axial) is the one written here."""
+    section gearjax.mesh.faults builds (its total, bending + shear + axial) is the one written here."""
     pair, opts, r_c, healthy, production, tooth = _setup(which)
     cases = ([(q, v) for q in DEPTHS_MM for v in ANGLES_DEG] if which == "gear" else
              list(zip(DEPTHS_MM, ANGLES_DEG[::-1])))
@@ -219,7 +219,7 @@ def test_cracked_section_against_independent_quadrature(which):
                 e = abs(prod[k][j] / ref[k] - 1.0)
                 worst[(zones[j], k)] = max(worst.get((zones[j], k), 0.0), e)
                 assert e < TOL, (which, zones[j], q_mm, v_deg, j, k, prod[k][j], ref[k])
-            # faults.py's own section: the same total as the section written here, to the
+            # gearjax.mesh.faults' own section: the same total as the section written here, to the
             # production quadrature's round-off (the same panels, the same nodes)
             np.testing.assert_allclose(total[j], sum(prod[k][j] for k in TERMS), rtol=1e-9)
     print(which, {f"{z}/{k}": f"{e:.2e}" for (z, k), e in sorted(worst.items())})
