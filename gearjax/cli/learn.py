@@ -109,16 +109,18 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
 
 
 def _records(path: Path):
-    """(name, x (k, n), fs_hz, speed_rps (k,), preset or None) of a FILE (module doc)."""
+    """(x (k, n), fs_hz, speed_rps (k,), presets (k,) or None, valid (k,)) of a FILE (module doc)."""
     if path.suffix == ".zarr" or path.is_dir():
         from ..datasets import open_dataset
 
         ds = open_dataset(path)
-        x = np.asarray(ds["signals"].sel(channel="vertical").values, np.float64) if "channel" in ds["signals"].dims \
-            else np.asarray(ds["signals"].values[:, 0], np.float64)
-        presets = [str(p) for p in ds["preset"].values]
-        return x, float(ds.attrs.get("fs_hz", json.loads(ds.attrs["spec_json"])["fs_hz"])), \
-            np.asarray(ds["speed_rps"].values, np.float64), presets[0] if len(set(presets)) == 1 else None
+        names = [str(c) for c in ds["channel"].values]
+        if "vertical" not in names:
+            raise CLIError(f"FILE {path}: the store has no 'vertical' channel (it has {', '.join(names)})")
+        x = np.asarray(ds["signals"].values[:, names.index("vertical")], np.float64)
+        spec = json.loads(ds.attrs["spec_json"])
+        return (x, float(spec["fs_hz"]), np.asarray(ds["speed_rps"].values, np.float64),
+                [str(p) for p in ds["preset"].values], np.asarray(ds["valid"].values, bool))
     if path.suffix != ".npz":
         raise CLIError(f"FILE {path}: not an .npz or a dataset store (.zarr)")
     if not path.is_file():
@@ -139,7 +141,7 @@ def _records(path: Path):
         raise CLIError(f"FILE {path}: 'vertical' must be finite, of shape (n,) or (k, n); got {x.shape}")
     if fs is None or sp is None:
         raise CLIError(f"FILE {path}: no fs_hz / speed_rps (scalars in the file or its meta; or give --fs, --speed-rps)")
-    return x, float(fs), np.full(len(x), float(sp)), preset
+    return x, float(fs), np.full(len(x), float(sp)), None if preset is None else [preset] * len(x), np.ones(len(x), bool)
 
 
 @app.command("classify")
@@ -164,15 +166,19 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
     over = {k: v for k, v in geometry.fields().items() if k in ("teeth_pinion", "teeth_gear")}
     loaded = [(f, _records(f)) for f in files]          # every file read and checked before any work
     rows = []
-    for f, (x, fs_f, sp, file_preset) in loaded:
-        name = preset or file_preset
-        if name is None and len(over) < 2:
-            raise CLIError(f"FILE {f}: no preset in the file: give --preset or --teeth-pinion and --teeth-gear")
-        cfg = get_preset(name, **over) if name is not None else None
-        zp = over.get("teeth_pinion", cfg.teeth_pinion if cfg else None)
-        zg = over.get("teeth_gear", cfg.teeth_gear if cfg else None)
+    for f, (x, fs_f, sp, file_presets, valid) in loaded:
         fs_r = fs if fs is not None else fs_f
         for i in range(len(x)):
+            name = preset or (file_presets[i] if file_presets is not None else None)
+            if name is None and len(over) < 2:
+                raise CLIError(f"FILE {f}: no preset in the file: give --preset or --teeth-pinion and --teeth-gear")
+            if not valid[i]:
+                rows.append({"file": str(f), "record": i, "class": None, "probabilities": None, "fault": None,
+                             "note": "invalid sample (NaN) in the store"})
+                continue
+            cfg = get_preset(name, **over) if name is not None else None
+            zp = over.get("teeth_pinion", cfg.teeth_pinion if cfg else None)
+            zg = over.get("teeth_gear", cfg.teeth_gear if cfg else None)
             s = speed_rps if speed_rps is not None else float(sp[i])
             X = record_features(x[i], fs_r, s, zp, zg, dict(clf.options))
             p = clf.predict_proba(X)[0]
@@ -184,5 +190,8 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
         echo_json({"records": rows})
         return
     for r in rows:
+        if r["class"] is None:
+            typer.echo(f"{r['file']}[{r['record']}]: {r['note']}")
+            continue
         top = ", ".join(f"{k} {v:.2f}" for k, v in sorted(r["probabilities"].items(), key=lambda kv: -kv[1])[:3])
         typer.echo(f"{r['file']}[{r['record']}]: {r['class']} ({'fault' if r['fault'] else 'no fault'}; {top})")
