@@ -56,15 +56,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from .._cache import BoundedCache
-from .._interp import wrap_int
-from .deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
+from ... import _checks
+from ..._cache import BoundedCache
+from ..._interp import wrap_int
+from ..deviations import (PROFILE_COORDINATES, DeviationConventions, ProfileErrors, ProfileErrorSpec, ToothDeviations,
                          _geometry_numbers, draw_with_args, e_wheel, profile_coordinates,
                          profile_draw_args, row_coordinates, row_positions)
-from .excitation_base import LOOKUPS, AbstractExcitation, period_grid
-from .geometry import GearPair, GearPairConfig
-from .stiffness import GMSOptions, StiffnessTable, default_n_pairs, paper_slices, stiffness_table
+from ..excitation_base import LOOKUPS, AbstractExcitation, period_grid
+from ..geometry import GearPair, GearPairConfig
+from ..stiffness import GMSOptions, StiffnessTable, default_n_pairs, paper_slices, stiffness_table
 
 __all__ = ["MeshExcitation", "ExcitationQuadrature", "excitation_quadrature", "quadrature_for",
            "apply_quadrature", "build_excitation", "excitation_tables", "mesh_excitation",
