@@ -51,9 +51,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from .geometry import GearPair, GearPairConfig
-from .tolerances import SOURCES, ProfileTolerances, iso_round, profile_tolerances
+from ... import _checks
+from ..geometry import GearPair, GearPairConfig
+from ..tolerances import SOURCES, ProfileTolerances, iso_round, profile_tolerances
 
 __all__ = ["ProfileErrorSpec", "WheelErrors", "ProfileErrors", "draw_profile_errors", "e_wheel",
            "wheel_profiles", "profile_coordinates", "check_key", "ideal_profile_errors",
@@ -482,7 +482,7 @@ def profile_coordinates(pair: GearPair, lam, path: str = "line_of_action"):
 
 @eqx.filter_jit
 def _profile_coordinates_jit(pair, lam, path):
-    from .stiffness import contact_radii
+    from ..stiffness import contact_radii
 
     r_p, r_g = contact_radii(pair, lam, path)
     p, g = pair.wheel("pinion"), pair.wheel("gear")
@@ -546,7 +546,7 @@ def row_positions(pair: GearPair, lam, coordinate: str, path: str = "line_of_act
         return u, u
     if coordinate == "roll":
         return profile_coordinates(pair, lam, path)
-    from .stiffness import contact_radii
+    from ..stiffness import contact_radii
 
     r_p, r_g = contact_radii(pair, jnp.clip(lam, 0.0, 1.0), path)
     (rp0, rp1), (rg0, rg1), _, _ = _wheel_radii(pair)
@@ -764,7 +764,7 @@ def load_deviations(path, gear=None, coordinate: Optional[str] = None, unit: Opt
 
 def save_deviations(path, deviations: ToothDeviations) -> Path:
     """Write deviations to an .npz (um arrays and the coordinate) atomically."""
-    from .._io import write_npz
+    from ..._io import write_npz
 
     if not isinstance(deviations, ToothDeviations):
         raise ValueError(f"deviations must be ToothDeviations, got {type(deviations).__name__}")
