@@ -43,13 +43,9 @@ from typing import Iterator, Optional
 import numpy as np
 
 import gearjax
-from .._io import temporary_name, write_json, write_text
-from .spec import DatasetSpec
+from ..._io import temporary_name, write_json, write_text
+from ..spec import DatasetSpec
 
-__all__ = ["META_DIR", "STATUS_ATTR", "store_info", "create_store", "chunk_bounds", "write_chunk", "markers",
-           "drop_marker", "StoreView", "chunk_files", "finalize", "mark_incomplete", "locked",
-           "remove_dead_leftovers", "store_bytes", "is_complete", "MANIFEST", "is_scratch", "write_manifest",
-           "manifest_problems", "unreadable_array", "check_store", "repair_refusal", "restore_from_spec"]
 
 META_DIR = ".gearjax"
 STATUS_ATTR = "gearjax_status"
