@@ -318,17 +318,18 @@ _HOOKED = textwrap.dedent("""
     def stall(*a, **k):
         print("stalled", flush=True)
         time.sleep(600)
+    # the hooks replace the names in the store package's modules that call them
     if where == "creation":
-        S._publish = stall
+        S._lock._publish = stall            # create_store's publication of the finished layout
     else:                                   # the n-th marker: its chunk's signals are written
-        real, seen = S.write_json, []
+        real, seen = S._markers.write_json, []
         def hooked(path, obj):
             if path.parent.name == "done":
                 if len(seen) >= n:
                     stall()
                 seen.append(path)
             return real(path, obj)
-        S.write_json = hooked
+        S._markers.write_json = hooked
     sys.exit(main(["dataset", *sys.argv[3:]]))
 """)
 
