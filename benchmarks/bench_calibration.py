@@ -25,34 +25,9 @@ import _bench  # noqa: E402
 import calibrate_phm09 as C  # noqa: E402
 import gearjax  # noqa: E402,F401  (float64)
 from gearjax.calibrate.loss import objective_value_and_grad  # noqa: E402
+from gearjax.calibrate.optimise import inner_fit  # noqa: E402
 from gearjax.calibrate.problem import CalibrationProblem  # noqa: E402
 from gearjax.data.phm09 import measured_table  # noqa: E402
-
-
-@eqx.filter_jit
-def inner_fit(objective, u_full, st, free_idx: tuple, iters: int = 100):
-    """The profiled calibration's inner fit (private in gearjax.calibrate.optimise; this is
-    the same loop on the public API): optax.lbfgs over the entries free_idx of u for fixed
-    basis statistics st, then the loss and its gradients at the optimum."""
-    import jax
-    import optax
-
-    if free_idx:
-        fi = jnp.asarray(free_idx)
-        opt = optax.lbfgs()
-        f = lambda w: objective.loss(u_full.at[fi].set(w), st)  # noqa: E731
-        vg = optax.value_and_grad_from_state(f)
-
-        def step(carry, _):
-            w, s = carry
-            val, g = vg(w, state=s)
-            upd, s = opt.update(g, s, w, value=val, grad=g, value_fn=f)
-            return (optax.apply_updates(w, upd), s), val
-
-        (w, _), _ = jax.lax.scan(step, (u_full[fi], opt.init(u_full[fi])), None, length=iters)
-        u_full = u_full.at[fi].set(w)
-    val, (gu, gst) = objective_value_and_grad(objective, u_full, st)
-    return u_full, val, gst, gu
 
 
 def main(argv=None):

@@ -23,7 +23,7 @@ from .loss import Objective, objective_value_and_grad
 from .parameters import ON_BOUND
 from .problem import CalibrationProblem
 
-__all__ = ["run_joint", "run_profile"]
+__all__ = ["run_joint", "run_profile", "inner_fit"]
 
 
 class _Bar:
@@ -82,7 +82,7 @@ def run_joint(prob: CalibrationProblem, u, history: list):
 
 
 @eqx.filter_jit
-def _inner(objective: Objective, u_full, st, free_idx: tuple, iters: int = 100):
+def inner_fit(objective: Objective, u_full, st, free_idx: tuple, iters: int = 100):
     """optax.lbfgs on the entries free_idx of u for fixed basis statistics st (no solves):
     (u_opt, loss, dloss/dst, dloss/du) at the optimum."""
     import optax
@@ -133,7 +133,7 @@ class _Profiled:
         """The inner minimisation from u at the cached statistics of `key`; kept (and the
         gradient reset) where it is the first or lower. True where it was."""
         e = self.seen[key]
-        uf, val, gst, gu = _inner(self.prob.objective, u, e["st"], self.others)
+        uf, val, gst, gu = inner_fit(self.prob.objective, u, e["st"], self.others)
         if "val" in e and not float(val) < e["val"]:
             return False
         e.update(val=float(val), u=uf, gst=gst, gu=gu, grad=None)

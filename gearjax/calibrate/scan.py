@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from .optimise import _inner
+from .optimise import inner_fit
 from .problem import CalibrationProblem, common_pairs, common_template
 
 __all__ = ["geometry_grid", "scan_geometry"]
@@ -78,7 +78,7 @@ def scan_geometry(problem: CalibrationProblem, grid: list, u=None, starts=None, 
         st_all = at[j].gram(u)
         for k, (q, idx) in enumerate(zip(probs, pos)):
             st = st_all if idx is None else st_all.at_speeds(idx)
-            uf, val = min((_inner(q.objective, us_, st, others)[:2] for us_ in us[k]), key=lambda t: float(t[1]))
+            uf, val = min((inner_fit(q.objective, us_, st, others)[:2] for us_ in us[k]), key=lambda t: float(t[1]))
             r = np.asarray(q.objective.residuals(uf, st))
             n = q.objective.n_rms
             values = {k_: float(v) for k_, v in q.params.values(uf).items()}
