@@ -55,20 +55,23 @@ def transform_features(names: Sequence[str], X: np.ndarray) -> np.ndarray:
 def record_features(x, fs_hz: float, speed_rps: float, z_pinion: int, z_gear: int, options: Optional[dict] = None):
     """`feature_vector` of one record x (T,) or several (k, T): (k, n_features) float64."""
     f = features(np.asarray(x, np.float64), fs_hz, speed_rps, z_pinion, z_gear, **(options or {}))
-    names = feature_names(**{k: v for k, v in (options or {}).items() if k in ("bin_width", "max_mesh_order")})
-    return np.atleast_2d(np.stack([np.asarray(f[n], np.float64) for n in names], -1))
+    return np.atleast_2d(np.stack([np.asarray(f[n], np.float64) for n in _names(options)], -1))
+
+
+def _names(options: Optional[dict]) -> tuple:
+    """`feature_names` for the feature options (the ones that set the spectrum bins)."""
+    return feature_names(**{k: v for k, v in (options or {}).items() if k in ("bin_width", "max_mesh_order")})
 
 
 def _teeth(spec, lab: dict, i: int) -> tuple:
+    """(z_p, z_g) of sample i of a batch: its drawn counts, else its group's geometry, else
+    its preset's."""
     from .presets import get_preset
 
-    preset = str(lab["preset"][i])
-    cfg = get_preset(preset)
-    zp = int(lab["teeth_pinion"][i]) if "teeth_pinion" in lab else int(spec.geometry_of(int(lab["sample"][i])).get(
-        "teeth_pinion", cfg.teeth_pinion))
-    zg = int(lab["teeth_gear"][i]) if "teeth_gear" in lab else int(spec.geometry_of(int(lab["sample"][i])).get(
-        "teeth_gear", cfg.teeth_gear))
-    return zp, zg
+    geo = spec.geometry_of(int(lab["sample"][i]))
+    cfg = get_preset(str(lab["preset"][i]))
+    return tuple(int(lab[k][i]) if k in lab else int(geo.get(k, getattr(cfg, k)))
+                 for k in ("teeth_pinion", "teeth_gear"))
 
 
 def training_set(specs: Sequence, batch_size: int = 16, channel: str = "vertical", options: Optional[dict] = None,
@@ -79,7 +82,6 @@ def training_set(specs: Sequence, batch_size: int = 16, channel: str = "vertical
     from .datasets import DatasetSpec, stream
 
     rows = {k: [] for k in ("X", "y", "sample", "spec", "speed_rps", "load_nm", "teeth")}
-    names = None
     for si, spec in enumerate(specs):
         if not isinstance(spec, DatasetSpec):
             raise TypeError(f"specs[{si}] must be a DatasetSpec, got {type(spec).__name__}")
@@ -104,9 +106,8 @@ def training_set(specs: Sequence, batch_size: int = 16, channel: str = "vertical
                 rows["teeth"].append((zp, zg))
             if log is not None:
                 log(f"spec {si}: {len(rows['y'])} samples")
-        names = feature_names(**{k: v for k, v in (options or {}).items() if k in ("bin_width", "max_mesh_order")})
     out = {k: np.asarray(v) for k, v in rows.items()}
-    out["names"] = names
+    out["names"] = _names(options)
     return out
 
 

@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _checks
 from . import signals as S
-from .diagnostics import indicators_of_tsa_jnp, kurtosis_jnp, regular_mask, tsa_jnp
+from .diagnostics import difference_signal_jnp, indicators_of_tsa_jnp, kurtosis_jnp, tsa_jnp
 
 __all__ = ["features", "feature_names", "feature_vector"]
 
@@ -113,10 +113,8 @@ def _wheel(xa, spr: int, z: int) -> dict:
     tsa = tsa - jnp.mean(tsa, -1, keepdims=True)
     ind = indicators_of_tsa_jnp(tsa, z, None, 1)
     rms_t = jnp.sqrt(jnp.mean(tsa**2, -1))
-    keep = regular_mask(spr, z, None, 1)
-    X = jnp.fft.rfft(tsa, axis=-1)
-    d = jnp.fft.irfft(jnp.where(keep, 0.0, X), n=spr, axis=-1)
-    amp = jnp.abs(X) * 2.0 / spr
+    d = difference_signal_jnp(tsa, z, None, 1)
+    amp = jnp.abs(jnp.fft.rfft(tsa, axis=-1)) * 2.0 / spr
     out = {"fm0": ind["fm0"], "fm4": ind["fm4"], "envelope_kurtosis": ind["envelope_kurtosis"],
            "residual": jnp.sqrt(jnp.mean(d**2, -1)) / rms_t}
     for h in (1, 2, 3):
@@ -220,20 +218,20 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
         out = np.stack([a[:n] for a in r])
         return jnp.asarray(out if np.ndim(xa) == 2 else out[0])
 
-    out = {}
+    out, tracked = {}, {}
     for name, z, ratio in (("pinion", zp, 1.0), ("gear", zg, zp / zg)):
         spr = _spr(z, band)
-        for k, v in _wheel(angle(ratio, spr), spr, z).items():
+        tracked[name] = angle(ratio, spr)
+        for k, v in _wheel(tracked[name], spr, z).items():
             out[f"{name}_{k}"] = v
     if constant:
         xa = xa[..., i0:i1]
     r = xa - jnp.mean(xa, -1, keepdims=True)          # the band-limited record, its ends dropped
     out["record_kurtosis"] = kurtosis_jnp(r)
     out["record_crest"] = jnp.max(jnp.abs(r), -1) / jnp.sqrt(jnp.mean(r**2, -1))
-    # the order spectrum of the pinion-angle record, in mesh-order bins
+    # the order spectrum of the pinion-angle record (tracked above), in mesh-order bins
     spr = _spr(zp, band)
-    a = angle(1.0, spr)
-    a = a - jnp.mean(a, -1, keepdims=True)
+    a = tracked["pinion"] - jnp.mean(tracked["pinion"], -1, keepdims=True)
     power = jnp.abs(jnp.fft.rfft(a, axis=-1)) ** 2
     mesh_orders = np.fft.rfftfreq(a.shape[-1], 1.0 / spr) / zp
     total = jnp.sum(power[..., 1:], -1)

@@ -165,7 +165,7 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
     clf = FaultClassifier.load(model)
     over = {k: v for k, v in geometry.fields().items() if k in ("teeth_pinion", "teeth_gear")}
     loaded = [(f, _records(f)) for f in files]          # every file read and checked before any work
-    rows = []
+    rows, teeth = [], {}                                # teeth: preset name -> (z_p, z_g)
     for f, (x, fs_f, sp, file_presets, valid) in loaded:
         fs_r = fs if fs is not None else fs_f
         for i in range(len(x)):
@@ -176,9 +176,10 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
                 rows.append({"file": str(f), "record": i, "class": None, "probabilities": None, "fault": None,
                              "note": "invalid sample (NaN) in the store"})
                 continue
-            cfg = get_preset(name, **over) if name is not None else None
-            zp = over.get("teeth_pinion", cfg.teeth_pinion if cfg else None)
-            zg = over.get("teeth_gear", cfg.teeth_gear if cfg else None)
+            if name not in teeth:
+                cfg = get_preset(name, **over) if name is not None else None
+                teeth[name] = tuple(over.get(k, getattr(cfg, k, None)) for k in ("teeth_pinion", "teeth_gear"))
+            zp, zg = teeth[name]
             s = speed_rps if speed_rps is not None else float(sp[i])
             X = record_features(x[i], fs_r, s, zp, zg, dict(clf.options))
             p = clf.predict_proba(X)[0]

@@ -151,6 +151,13 @@ class _Chunks:
         return out
 
 
+def str_labels(lab: dict) -> dict:
+    """The labels with the string ones (preset, fault_type, fault_wheel) as numpy str arrays
+    (the store holds them as objects), as every batch hands them out."""
+    return {k: np.asarray([str(x) for x in v]) if k in ("preset", "fault_type", "fault_wheel") else v
+            for k, v in lab.items()}
+
+
 def iter_batches(path, batch_size: int, shuffle: bool = False, seed: int = 0, include_invalid: bool = False,
                  drop_last: bool = False, verify: bool = True) -> Iterator[dict]:
     """Batches of a complete store as dicts of numpy arrays: "signals" (b, channel, time)
@@ -170,9 +177,7 @@ def iter_batches(path, batch_size: int, shuffle: bool = False, seed: int = 0, in
         lab = {k: np.asarray(ds[k].values) for k in _LABELS + tuple(extra)}
     except Exception as e:                  # noqa: BLE001 (changed since open_dataset checked it)
         raise _unreadable(path, e) from None
-    for k in ("preset", "fault_type", "fault_wheel"):
-        if k in lab:
-            lab[k] = np.asarray([str(x) for x in lab[k]])
+    lab = str_labels(lab)
     idx = np.arange(len(lab["sample"])) if include_invalid else np.flatnonzero(lab["valid"])
     if shuffle:
         idx = np.random.default_rng(_checks.integer("seed", seed, 0, None)).permutation(idx)

@@ -13,6 +13,7 @@ from typing import Iterator, Optional
 import numpy as np
 
 from .. import _checks
+from .reader import str_labels
 from .runner import _segments, simulate_samples
 from .spec import DatasetSpec
 
@@ -48,11 +49,7 @@ def _batches(spec, batch_size, start, stop, include_invalid, as_jax):
         parts = [simulate_samples(spec, range(s, e)) for s, e in _segments(spec, a, b)]
         y = np.concatenate([p[0] for p in parts]).astype(np.float32)        # the store's dtype
         valid = np.concatenate([p[1] for p in parts])
-        lab = spec.labels(np.arange(a, b))
-        lab["preset"] = np.asarray([str(x) for x in lab["preset"]])
-        for k in ("fault_type", "fault_wheel"):
-            if k in lab:
-                lab[k] = np.asarray([str(x) for x in lab[k]])
+        lab = str_labels(spec.labels(np.arange(a, b)))
         lab["seed"] = np.full(b - a, spec.seed, dtype=np.int64)
         lab["valid"] = valid
         keep = slice(None) if include_invalid else np.flatnonzero(valid)

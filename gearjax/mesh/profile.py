@@ -45,7 +45,7 @@ class ToothProfile(eqx.Module):
     `gearjax.mesh.stiffness.slice_compliances`): the fillet arc, centre (cx, cy) [m], radius
     rho [m], from angle a_root to a_base [rad] (a_root = a_base: no fillet); the involute
     from roll distance s0 [m] (0 with a fillet) to s_tip, its sampled (x_inv, s_inv) the
-    starting guess of `roll_at`.
+    starting guess of `roll_at`; s_relief the roll distance of the relief's edge.
     """
 
     x: jnp.ndarray
@@ -65,6 +65,7 @@ class ToothProfile(eqx.Module):
     a_base: jnp.ndarray
     s0: jnp.ndarray
     s_tip: jnp.ndarray
+    s_relief: jnp.ndarray
     x_inv: jnp.ndarray
     s_inv: jnp.ndarray
 
@@ -144,11 +145,13 @@ def tooth_profile(pair: GearPair, which: str) -> ToothProfile:
     x_base = jnp.where(has_fillet, B[0], x[0])
     prof = ToothProfile(x=x, y=y, x_root=x[0], x_base=x_base, x_tip=x_tip, relief_depth=jnp.zeros(()),
                         theta_f=theta_f, r_root=rf, r_base=rb, psi_b=psi_b, cx=C[0], cy=C[1], rho=rho, a_root=ang_T,
-                        a_base=jnp.where(has_fillet, ang_B, ang_T), s0=s0, s_tip=s_tip, x_inv=xi, s_inv=s_inv)
+                        a_base=jnp.where(has_fillet, ang_B, ang_T), s0=s0, s_tip=s_tip, s_relief=jnp.zeros(()),
+                        x_inv=xi, s_inv=s_inv)
     # the relief's depth from the exact outline at its edge (the involute there)
-    y_edge = involute_point(pair, which, roll_at(pair, which, prof, x_tip - pair.relief_length))[1]
-    depth = relief_depth(pair, y_edge, y[-1])
-    return eqx.tree_at(lambda p: (p.y, p.relief_depth), prof, (y - relief(pair, x, x_tip, depth), depth))
+    s_relief = roll_at(pair, which, prof, x_tip - pair.relief_length)
+    depth = relief_depth(pair, involute_point(pair, which, s_relief)[1], y[-1])
+    return eqx.tree_at(lambda p: (p.y, p.relief_depth, p.s_relief), prof,
+                       (y - relief(pair, x, x_tip, depth), depth, s_relief))
 
 
 def fillet_nodes(prof: ToothProfile, a):

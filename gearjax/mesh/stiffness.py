@@ -287,7 +287,7 @@ def slice_compliances(pair: GearPair, which: str, r_c, load_angle: str = "local"
     # the flank's panel ends in roll distance: the relief's edge and the section's jump
     # (`split`), each clipped into [s0, s_c]
     flank = lambda s: flank_nodes(pair, which, prof, s)      # noqa: E731
-    cuts = [roll_at(pair, which, prof, prof.x_tip - pair.relief_length)]
+    cuts = [prof.s_relief]
     if split is not None:
         cuts.append(roll_at(pair, which, prof, split))
     cuts = [jnp.clip(c, prof.s0, s_c) for c in cuts]
