@@ -47,8 +47,8 @@ VARIANTS = {
     "geometry": 'module_mm = {dist = "uniform", low = 1.8, high = 2.5}\n'
                 'helix_angle_deg = {dist = "uniform", low = 15.0, high = 25.0}\n'
                 'face_width_mm = {dist = "uniform", low = 15.0, high = 25.0}',
-    "etdrk4": 'solver = "etdrk4"',
-    "profiles": 'solver = "etdrk4"\nspeed_end_rps = [30.0]\nspeed_fluct_pct = [1.0]',
+    "etdrk4": 'method = "etdrk4"',
+    "profiles": 'method = "etdrk4"\nspeed_end_rps = [30.0]\nspeed_fluct_pct = [1.0]',
 }
 
 

@@ -35,7 +35,7 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--fs", type=float, default=50_000.0)
     ap.add_argument("--vmap-width", type=int, default=64)
-    ap.add_argument("--solver", default="modal")
+    ap.add_argument("--method", default="modal")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep the store")
     ap.add_argument("--workers", type=int, default=None, help="local Dask worker processes (default: in process)")
@@ -45,7 +45,7 @@ def main(argv=None):
     import gearjax.datasets as D
 
     spec = D.DatasetSpec(presets=(a.preset,), speeds_rps=(40.0,), loads_nm=(10.0,), grades=(7,), draws=a.draws,
-                         duration_s=a.duration, fs_hz=a.fs, vmap_width=a.vmap_width, solver=a.solver)
+                         duration_s=a.duration, fs_hz=a.fs, vmap_width=a.vmap_width, method=a.method)
     root = Path(tempfile.mkdtemp(prefix="ds_mem_")) if a.out is None else a.out
     root.mkdir(parents=True, exist_ok=True)
     out = root / "big.zarr"
@@ -54,7 +54,7 @@ def main(argv=None):
         s = D.generate(spec, out, chunk_size=a.chunk_size, workers=a.workers)
         wall = time.perf_counter() - t0
         res = {"benchmark": "dataset_memory", "preset": a.preset, "samples": spec.n_samples,
-               "duration_s": a.duration, "fs_hz": a.fs, "channels": list(spec.channels), "solver": a.solver,
+               "duration_s": a.duration, "fs_hz": a.fs, "channels": list(spec.channels), "method": a.method,
                "vmap_width": a.vmap_width, "chunk_size": s.get("chunk_size"), "chunks": s.get("chunks"),
                "store_gib": round(s["store_bytes"] / 2**30, 3), "wall_s": round(wall, 1),
                "workers": a.workers, "kept_draw_seconds_per_s": s["kept_draw_seconds_per_s"],

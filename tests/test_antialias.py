@@ -112,7 +112,7 @@ def test_dataset_and_cli_oversample(tmp_path, capsys):
     from gearjax.datasets.spec import DatasetSpec
 
     base = dict(presets=["bgu_spur_17_38"], speeds_rps=[SPEED], loads_nm=[LOAD], grades=[0], draws=1,
-                duration_s=0.01, fs_hz=FS, settle_s=0.02, channels=["vertical"], solver="etdrk4")
+                duration_s=0.01, fs_hz=FS, settle_s=0.02, channels=["vertical"], method="etdrk4")
     assert "oversample" not in DatasetSpec(**base).to_dict()
     spec = DatasetSpec(**base, oversample=2)
     assert DatasetSpec.from_dict(spec.to_dict()) == spec

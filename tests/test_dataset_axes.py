@@ -321,7 +321,7 @@ def test_optional_axes_store_reproducible_chunk_invariant_and_labelled(tmp_path)
     y = ds[0]["signals"].values.astype(np.float64)
     assert np.all(ds[0]["valid"].values) and np.all(np.isfinite(y))
     # the store's faulty samples against the healthy version of the same draws (same lanes)
-    h = lanes.run_block(spec, runner._simulator(spec, "khk"), runner._solver(spec, "khk", obj=True), spec.faults[0],
+    h = lanes.run_block(spec, runner._simulator(spec, "khk"), runner._solver(spec, "khk"), spec.faults[0],
                         spec.labels([2, 3]), draw_keys(spec.seed, [2, 3]))
     h = lanes.apply_chain(spec, h, spec.labels([2, 3])).astype(np.float32).astype(np.float64)
     rel = np.sqrt(np.mean((y[2:] - h) ** 2, axis=(1, 2)) / np.mean(h**2, axis=(1, 2)))

@@ -19,7 +19,7 @@ settle_s = 0.05
 fs_hz = 16000.0
 channels = ["vertical", "speed_in"]
 seed = 7
-solver = "etdrk4"
+method = "etdrk4"
 speed_end_rps = {dist = "uniform", low = 20.0, high = 25.0}
 speed_fluct_pct = {dist = "uniform", low = 0.2, high = 1.0}
 speed_fluct_bw_hz = [40.0]
@@ -83,7 +83,7 @@ def test_profile_and_rig_axes_equal_the_simulator_of_each_sample():
 
 
 BAD = [
-    ('solver = "modal"', r"speed_end_rps: speed and load profiles need solver = 'etdrk4'"),
+    ('method = "modal"', r"speed_end_rps: speed and load profiles need method = 'etdrk4'"),
     ('speed_fluct_pct = [13.0]', r"speed_fluct_pct = 13 is outside its valid range \[0, [0-9.]+\) %"),
     ('load_fluct_pct = [150.0]', r"load_fluct_pct\[0\] = 150\.0 is outside its valid range \[0\.0, 100\.0\] %"),
     ('load_fluct_hz = [3.0]', r"load_fluct_hz: give load_fluct_order or load_fluct_hz, not both"),

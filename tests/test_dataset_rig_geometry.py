@@ -98,7 +98,7 @@ def test_spur_lanes_keep_the_drawn_excitations():
         s = Simulator(get_train("bgu_spur_17_38", module_mm=float(lab["module_mm"][i]),
                                 face_width_mm=float(lab["face_width_mm"][i])), fs_hz=20000.0, duration_s=0.02, settle_s=0.01)
         forces.append(s.draw_excitations(keys[i:i + 1], ProfileErrorSpec(grade=7))[0])
-    solver = runner._solver(spec, "bgu_spur_17_38", obj=True, geometry=spec.geometry_of(0))
+    solver = runner._solver(spec, "bgu_spur_17_38", geometry=spec.geometry_of(0))
     assert solver.table_points((forces[0],))[0] is None                       # jumps: used as drawn
     out = lanes._lane_forces(spec, solver, forces + [None], sim.train.stages[0])
     assert type(out).__name__ == "MeshExcitation"

@@ -119,9 +119,12 @@ def test_small_spec_valid():
     (TINY.replace('"horizontal"]', '"sideways"]'), "unknown channel 'sideways'"),
     (TINY.replace('force_invalid_samples = [5, 20]', 'force_invalid_samples = [99]'),
      "advanced.force_invalid_samples[0] = 99 is outside its valid range [0, 31]"),
-    (TINY.replace("seed = 3", 'seed = 3\nsolver = "rk45"'), "solver = 'rk45' is not one of"),
+    (TINY.replace("seed = 3", 'seed = 3\nmethod = "rk45"'), "method = 'rk45' is not one of"),
+    (TINY.replace("seed = 3", 'seed = 3\nsolver = "rk45"'), "method = 'rk45' is not one of"),   # the earlier name
+    (TINY.replace("seed = 3", 'seed = 3\nsolver = "modal"\nmethod = "modal"'), "solver: the earlier name of 'method'"),
     (TINY.replace("seed = 3", 'seed = 3\nprecision = "float16"'), "precision = 'float16' is not one of"),
-    (TINY.replace("seed = 3", 'seed = 3\nsolver = "etdrk4"\nprecision = "float32"'), "precision = 'float32'"),
+    (TINY.replace("seed = 3", 'seed = 3\nmethod = "etdrk4"\nprecision = "float32"'),
+     "precision = 'float32' is not supported by method 'etdrk4'"),
 ])
 def test_bad_spec(text, key):
     with pytest.raises(ValueError) as e:
@@ -173,7 +176,7 @@ def test_sample_equals_single_simulation(ref, spec_path):
 
     out, _ = ref
     spec = D.load_spec(spec_path)
-    assert spec.solver == "modal"
+    assert spec.method == "modal"
     sig, _ = _arrays(out)
     sim = _simulator(spec, "bgu_spur_17_38")
     solver = ModalSolver(sim)

@@ -8,9 +8,13 @@ from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json
 
 @app.command()
 @with_geometry_options
-def info(preset: str = PresetOpt, stage: int = StageOpt, as_json: bool = JsonOpt,
-         geometry: GeometryOverrides = None):
+def info(preset: str = PresetOpt, stage: int = StageOpt,
+         methods: bool = typer.Option(False, "--methods", help="Print the solution methods' support table "
+                                                              "(gearjax.dynamics.methods) instead."),
+         as_json: bool = JsonOpt, geometry: GeometryOverrides = None):
     """Geometry summary: radii, contact ratios, masses, inertias; natural frequencies [Hz] of the train."""
+    if methods:
+        return _methods(as_json)
     from ..dynamics.assembly import assemble, natural_frequencies
     from ..presets import get_train
 
@@ -34,3 +38,23 @@ def info(preset: str = PresetOpt, stage: int = StageOpt, as_json: bool = JsonOpt
                    f"r_a {p['tip_radius_mm']:.3f}  r_f {p['root_radius_mm']:.3f} mm  m {p['mass_kg']:.5g} kg  "
                    f"J {p['polar_inertia_kgm2']:.5g}  I {p['tilt_inertia_kgm2']:.5g} kg m^2")
     typer.echo("natural frequencies [Hz]: " + " ".join(f"{v:.1f}" for v in out["natural_frequencies_hz"]))
+
+
+def _methods(as_json: bool) -> None:
+    """The support table: per feature, per method "yes" or the reason it is refused."""
+    from ..dynamics.methods import METHODS, support_table
+
+    rows = support_table()
+    if as_json:
+        echo_json({"methods": list(METHODS),
+                   "features": [{"feature": f, "description": d, "support": {m: not r for m, r in by.items()},
+                                 "refusal": {m: r for m, r in by.items() if r}} for f, d, by in rows]})
+        return
+    w = max(len(f) for f, _, _ in rows)
+    typer.echo(f"{'feature':{w}s}  " + "  ".join(f"{m:7s}" for m in METHODS) + "  what")
+    for f, d, by in rows:
+        typer.echo(f"{f:{w}s}  " + "  ".join(f"{'yes' if not by[m] else 'no':7s}" for m in METHODS) + f"  {d}")
+    for f, _, by in rows:
+        for m, r in by.items():
+            if r:
+                typer.echo(f"  {m} refuses {f}: {r}")

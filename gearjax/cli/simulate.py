@@ -73,6 +73,9 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
              load_centre: str = typer.Option("fixed", "--load-centre",
                                              help="fixed | moving: the mesh force's resultant at the face centre, "
                                                   "or following the contact lines across the face (helical tilt)."),
+             method: str = typer.Option("etdrk4", "--method",
+                                        help="etdrk4 | modal: the solution method (gearjax.dynamics.methods; "
+                                             "`gearjax info --methods` lists what each supports)."),
              params: Optional[Path] = typer.Option(None, "--params", help="Calibrated fit (JSON) to apply."),
              deviations: Optional[Path] = typer.Option(
                  None, "--deviations", help="Per-tooth profile deviations (.npz from save_deviations, or a "
@@ -112,8 +115,12 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     ecc, pitch, chain = _modulation_options(eccentricity_um, eccentricity_pinion_um, eccentricity_gear_um,
                                             eccentricity_phase_deg, pitch_grade, pitch_fpt_um, chain_resonance,
                                             snr_db, decimate, float32)
+    from .. import _checks
+    from ..dynamics.methods import METHODS, refuse
+
+    _checks.choice("--method", method, tuple(METHODS))
     if params is not None:
-        fixed = {"--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
+        fixed = {"--method": None if method == "etdrk4" else method, "--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
                  "--fs": fs, "--zeta": zeta, "--contact-loss": contact_loss or None,
                  "--oversample": None if oversample == 1 else oversample,
                  **{f"--{k.replace('_', '-')}": v for k, v in geometry.fields().items()}}
@@ -138,7 +145,14 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                              seed, out, plot, as_json)
     if load_label is not None:
         raise ValueError("--load-label needs --params (a fit that maps labels to torques)")
-    from .. import _checks
+    for flag, value in (("--speed-profile", speed_profile), ("--speed-fluct-pct", speed_fluct_pct),
+                        ("--load-fluct-pct", load_fluct_pct)):
+        if value is not None:
+            refuse(method, "speed_profile", flag)
+    if contact_loss:
+        refuse(method, "contact_loss", "--contact-loss")
+    if load_centre == "moving":
+        refuse(method, "moving_load_centre", "--load-centre moving")
     from ..dynamics.limits import check_operating_point, check_request_memory, default_channels
     from ..presets import get_train
     from ..random import check_seed
@@ -157,6 +171,8 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     base = get_train(preset, stage=stage, **geometry.fields())
     names = default_channels(base) if channels is None else tuple(c.strip() for c in channels.split(","))
     check_request_memory(base.n_dof, int(round(dur * fs_)), len(names), draws)
+    for nm in set(names) & {"tach", "tach_out"}:
+        refuse(method, "tach_channels", f"--channels {nm}")
     if tach_ppr is not None and not set(names) & {"tach", "tach_out"}:
         raise ValueError(f"--tach-ppr needs a tach channel: add tach or tach_out to --channels "
                          f"(the channels are {','.join(names)})")
@@ -178,6 +194,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
         faults = parse_fault_options(base.stages[stage].geometry, fault)
     dev = None if deviations is None else _load_deviations(deviations, base.stages[stage].geometry)
 
+    from ..dynamics.methods import method_named
     from ..dynamics.simulate import Simulator
     from ..mesh.deviations import ProfileErrorSpec
     from ..mesh.faults import fault_spec
@@ -193,7 +210,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
                     settle_s=settle_s, contact_loss=contact_loss, channels=names, tach_pulses_per_rev=tach_ppr,
-                    oversample=oversample, load_centre=load_centre,
+                    oversample=oversample, load_centre=load_centre, method=method_named(method),
                     faults=tuple(tuple(faults) if j == stage else () for j in range(len(train.stages))))
     speed, load_arg = profiles.build(sim.settle_s)
     if ecc is not None or pitch is not None:

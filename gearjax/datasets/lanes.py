@@ -149,8 +149,7 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
         # solver's own fault force, that of the nominal sizes, is left out)
         bg, fforce = _fault_gms(spec, sim, entry, L, lookup)
         gms = (bg,) + (None,) * (len(train.stages) - 1)
-        solver = eqx.tree_at(lambda s: s.fault_forces, solver, (None,) * len(train.stages),
-                             is_leaf=lambda x: x is None)
+        solver = solver.with_fault_forces((None,) * len(train.stages))
     parts = _modulation(spec, sim, L, keys, lookup) + ([fforce] if fforce is not None else [])
     if parts:
         H = math.lcm(train.stages[0].geometry.teeth_pinion, train.stages[0].geometry.teeth_gear)
@@ -166,9 +165,7 @@ def run_block(spec: DatasetSpec, sim, solver, entry, L: dict, keys) -> np.ndarra
         return np.asarray(_run_lanes(spec, sim, solver, systems, sp, ld, exc, gms))
     if "zeta" in L:
         return np.asarray(_run_lanes(spec, sim, solver, jnp.asarray(L["zeta"]), sp, ld, exc, gms))
-    if spec.solver == "modal":
-        return np.asarray(solver.run_batch(sp, ld, exc, gms))
-    return np.asarray(sim.run_batch(sp, ld, exc))
+    return np.asarray(solver.run_batch(sp, ld, exc, gms))
 
 
 def _one(tree):
@@ -176,37 +173,38 @@ def _one(tree):
 
 
 @eqx.filter_jit
-def _modal_damped(solver, rig, zeta, sp, ld, excs, gms, ev):
+def _damped(solver, rig, zeta, sp, ld, excs, gms, ev):
+    """Each lane on the solver with its own modal damping (any method's `AbstractSolver`)."""
     def one(z, s, l, e, g):
-        return solver.with_damping(z, rig)(s[None], l[None], _one(e), _one(g), ev)[0]
+        return solver.with_damping(z, rig)(_one(s), _one(l), _one(e), _one(g), ev)[0]
     return jax.vmap(one)(zeta, sp, ld, excs, gms)
 
 
 @eqx.filter_jit
-def _sim_damped(sim, zeta, sp, ld, exc):
-    return jax.vmap(lambda z, s, l, e: sim.with_damping(z)(s, l, e))(zeta, sp, ld, exc)
+def _systems(solver, systems, sp, ld, excs, gms, ev):
+    """Each lane on the solver with its own assembled system (any method's `AbstractSolver`)."""
+    def one(system, s, l, e, g):
+        return solver.with_system(system)(_one(s), _one(l), _one(e), _one(g), ev)[0]
+    return jax.vmap(one)(systems, sp, ld, excs, gms)
 
 
 def _run_lanes(spec, sim, solver, per_lane, sp, ld, exc, gms):
     """The block with something of its own per lane, vmapped: modal damping zeta (an array:
     the solver rebuilt per lane with `with_damping`) or assembled systems (a stacked
-    `System`, `_lane_systems`: `with_system` per lane)."""
+    `System`, `_lane_systems`: `with_system` per lane), on the spec's method's solver."""
     from ..dynamics.assembly import System
     from ..dynamics.modal import excitation_has_jumps
     from ..dynamics.speed import stack_profiles
 
-    systems = isinstance(per_lane, System)
-    if spec.solver != "modal":
-        sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
-        return (_sim_systems if systems else _sim_damped)(sim, per_lane, sp, ld, exc)
-    solver.check_inputs(np.asarray(sp), np.asarray(ld), exc)
+    sp, ld = (stack_profiles(v) if isinstance(v, list) else v for v in (sp, ld))
+    solver.check_inputs(sp, ld, exc)
     excs = tuple(exc) if exc is not None else None
     ev = tuple(excitation_has_jumps(e) for e in excs) if excs is not None else None
     if excs is not None:
         excs = solver.resolve_tables(excs)
-    if systems:
-        return _modal_systems(solver, per_lane, sp, ld, excs, gms, ev)
-    return _modal_damped(solver, sim.train.rig, per_lane, sp, ld, excs, gms, ev)
+    if isinstance(per_lane, System):
+        return _systems(solver, per_lane, sp, ld, excs, gms, ev)
+    return _damped(solver, sim.train.rig, per_lane, sp, ld, excs, gms, ev)
 
 
 # ---------------------------------------------------------------------- rig per lane
@@ -241,8 +239,7 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
         system = assemble(train, faults=stage_faults(train, None if fault is None else [fault]))  # as Simulator
         if "zeta" in L:
             system = with_damping(system, rig, float(L["zeta"][i]))
-        if spec.solver == "modal":
-            system = solver.aligned(system)
+        system = solver.aligned(system)
         systems.append(system)
         if geo_keys:
             tables.append(np.asarray(system.meshes[0].gms))
@@ -252,8 +249,9 @@ def _lane_systems(spec, sim, solver, entry, L, keys):
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *systems)
     if not geo_keys:
         return stacked, None, None
-    n_cells = max(1, len(solver.st.gms_cells[0])) if spec.solver == "modal" else 1
-    gms = BatchedGMS.from_tables(np.stack(tables), n_cells=n_cells)
+    gms = None           # ETDRK4 takes each lane's GMS from its system
+    if spec.method == "modal":
+        gms = BatchedGMS.from_tables(np.stack(tables), n_cells=max(1, len(solver.st.gms_cells[0])))
     return stacked, gms, _lane_forces(spec, solver, forces, sim.train.stages[0])
 
 
@@ -271,7 +269,7 @@ def _lane_forces(spec, solver, forces, stage):
     drawn = [f for f in forces if f is not None]
     if not drawn:
         return None
-    as_drawn = spec.solver != "modal" or solver.table_points((drawn[0],))[0] is None
+    as_drawn = spec.method != "modal" or solver.table_points((drawn[0],))[0] is None
     shapes = {(jax.tree_util.tree_structure(f), tuple(np.shape(x) for x in jax.tree_util.tree_leaves(f)))
               for f in drawn}
     if as_drawn and len(shapes) == 1:
@@ -282,18 +280,6 @@ def _lane_forces(spec, solver, forces, stage):
             for f in forces]
     return PeriodicForce(values=jnp.asarray(np.concatenate(vals)), n_per_mesh=GEOMETRY_TABLE,
                          lookup=stage_lookup(stage))
-
-
-@eqx.filter_jit
-def _modal_systems(solver, systems, sp, ld, excs, gms, ev):
-    def one(system, s, l, e, g):
-        return solver.with_system(system)(s[None], l[None], _one(e), _one(g), ev)[0]
-    return jax.vmap(one)(systems, sp, ld, excs, gms)
-
-
-@eqx.filter_jit
-def _sim_systems(sim, systems, sp, ld, exc):
-    return jax.vmap(lambda sy, s, l, e: sim.with_system(sy)(s, l, e))(systems, sp, ld, exc)
 
 
 # ---------------------------------------------------------------------- chain
@@ -351,10 +337,10 @@ def apply_chain(spec: DatasetSpec, out: np.ndarray, lab: dict) -> np.ndarray:
 def check_fault_gms(spec: DatasetSpec) -> None:
     """Refuse (ValueError naming faults[i]) a fault whose GMS, at some corner of its random
     sizes, falls below 5 % of its mean: the modal solver's phase linearisation fails
-    there (`ModalSolver`'s own check); such faults need solver = 'etdrk4'."""
+    there (`ModalSolver`'s own check); such faults need method = 'etdrk4'."""
     from .spec import GEOMETRY_AXES, _train, _where, geometries
 
-    if spec.faults is None or spec.solver != "modal":
+    if spec.faults is None or spec.method != "modal":
         return
     W = spec.vmap_width
     for p, geo in ((p, g) for p in spec.presets for g in geometries({k: getattr(spec, k) for k in GEOMETRY_AXES})):
@@ -374,4 +360,4 @@ def check_fault_gms(spec: DatasetSpec) -> None:
                 if r < 0.05:
                     raise ValueError(f"faults[{e.index}]: its GMS falls to {r:.3g} of its mean on preset {p} "
                                      f"(contact lost), outside the modal solver's valid range (phase 'state'); "
-                                     f"use solver = 'etdrk4' (fixed sizes)")
+                                     f"use method = 'etdrk4' (fixed sizes)")

@@ -15,7 +15,7 @@ names and meanings of `gearjax simulate`'s options, `gearjax.dynamics.speed`):
 
 The random phases of sample g come from fold_in(draw_keys(seed, [g]), PROFILE_STREAM)
 (speed and load fold in their own tags, `gearjax.dynamics.speed`), so they depend on
-(seed, g) only. Profiles need solver = "etdrk4" (the Simulator's solver): the modal
+(seed, g) only. Profiles need method = "etdrk4" (the Simulator's solver): the modal
 solver linearises about a constant rotation (`gearjax.dynamics.modal`). Every bound is
 checked when the spec is built, at the worst corner of the axes' ranges.
 """
@@ -55,8 +55,8 @@ def check_profiles(s) -> tuple:
     l_hi = _span(s.loads_nm)[1]
     if not given:
         return s_hi, l_hi
-    if s.solver != "etdrk4":
-        raise ValueError(f"{given[0]}: speed and load profiles need solver = 'etdrk4' (the modal solver "
+    if s.method != "etdrk4":
+        raise ValueError(f"{given[0]}: speed and load profiles need method = 'etdrk4' (the modal solver "
                          f"linearises about a constant rotation)")
     if s.speed_fluct_bw_hz is not None and s.speed_fluct_pct is None:
         raise ValueError("speed_fluct_bw_hz: needs speed_fluct_pct")

@@ -51,38 +51,38 @@ _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/
 _SIMS: dict = {}
 
 
+def method_of(spec: DatasetSpec):
+    """The spec's method value (`gearjax.dynamics.methods`): `Modal` in the spec's precision
+    with its event bound at the spec's fastest speed (at least 100 rps), or `ETDRK4`."""
+    from ..dynamics.methods import ETDRK4, Modal
+
+    if spec.method == "etdrk4":
+        return ETDRK4()
+    return Modal(dtype=spec.precision, max_speed_rps=max(100.0, max(spec.speeds_rps)))
+
+
 def _simulator(spec: DatasetSpec, preset: str, fault=None, geometry: Optional[dict] = None):
-    """Simulator for (preset, fs, duration, settle, channels[, a fault][, geometry
-    overrides of the first stage]), cached per process."""
+    """Simulator for (preset, fs, duration, settle, channels, the spec's method[, a
+    fault][, geometry overrides of the first stage]), cached per process."""
     from ..dynamics.simulate import Simulator
     from .spec import _train
 
     geo = tuple(sorted((geometry or {}).items()))
     q = spec.oversample or 1
-    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels) + ((fault,) if fault else ()) \
-        + ((geo,) if geo else ()) + ((("oversample", q),) if q > 1 else ())
+    method = method_of(spec)
+    key = (preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels, method) \
+        + ((fault,) if fault else ()) + ((geo,) if geo else ()) + ((("oversample", q),) if q > 1 else ())
     if key not in _SIMS:
         _SIMS[key] = Simulator(_train(preset, dict(geo)), fs_hz=spec.fs_hz, duration_s=spec.duration_s,
                                settle_s=spec.settle_s, channels=spec.channels,
-                               faults=None if fault is None else [fault], oversample=q)
+                               faults=None if fault is None else [fault], oversample=q, method=method)
     return _SIMS[key]
 
 
-def _solver(spec: DatasetSpec, preset: str, obj: bool = False, fault=None, geometry: Optional[dict] = None):
-    """run_batch(speeds, loads, excitations) of the spec's solver, cached per process: the
-    modal solver (its event bound set by the spec's fastest speed) or the Simulator's.
-    obj: the ModalSolver itself (None for etdrk4); fault, geometry: those of the Simulator."""
-    sim = _simulator(spec, preset, fault, geometry)
-    if spec.solver == "etdrk4":
-        return None if obj else sim.run_batch
-    from ..dynamics.modal import ModalSolver
-
-    key = ("modal", preset, spec.fs_hz, spec.duration_s, spec.settle_s, spec.channels, spec.precision,
-           max(spec.speeds_rps)) + ((fault,) if fault else ()) + (tuple(sorted(geometry.items())) if geometry else ()) \
-        + ((("oversample", spec.oversample),) if (spec.oversample or 1) > 1 else ())
-    if key not in _SIMS:
-        _SIMS[key] = ModalSolver(sim, dtype=spec.precision, max_speed_rps=max(100.0, max(spec.speeds_rps)))
-    return _SIMS[key] if obj else _SIMS[key].run_batch
+def _solver(spec: DatasetSpec, preset: str, fault=None, geometry: Optional[dict] = None):
+    """The spec's method's solver (`AbstractSolver`) of `_simulator(spec, preset, fault,
+    geometry)`."""
+    return _simulator(spec, preset, fault, geometry).solver
 
 
 def _shard(tree, width):
@@ -125,9 +125,9 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
         # `Simulator(faults=...)`; random sizes enter as per-draw GMS tables (`lanes`)
         fault = entry.fault() if entry is not None and not entry.healthy else None
         geo = spec.geometry_of(int(idx[0]))
-        sim, solver = _simulator(spec, preset, fault, geo), _solver(spec, preset, obj=True, fault=fault, geometry=geo)
+        sim, solver = _simulator(spec, preset, fault, geo), _solver(spec, preset, fault=fault, geometry=geo)
     else:
-        sim, run = _simulator(spec, preset), _solver(spec, preset)
+        sim, run = _simulator(spec, preset), _solver(spec, preset).run_batch
         pspec = ProfileErrorSpec(grade=int(lab["grade"][0]), source=spec.source)
     W = spec.vmap_width
     out = np.empty((len(idx), len(spec.channels), spec.n_time))
@@ -174,7 +174,7 @@ def _teeth_block(spec: DatasetSpec, preset: str, entry, lab: dict, pos, idx) -> 
         mine = np.array([g == geo for g in geos])
         p_c = np.where(mine, pos, pos[np.argmax(mine)])
         sim = _simulator(spec, preset, fault, dict(geo))
-        solver = _solver(spec, preset, obj=True, fault=fault, geometry=dict(geo))
+        solver = _solver(spec, preset, fault=fault, geometry=dict(geo))
         y_c = LN.run_block(spec, sim, solver, entry, {k: v[p_c] for k, v in lab.items()}, draw_keys(spec.seed, idx[p_c]))
         y = np.empty_like(y_c) if y is None else y
         y[mine] = y_c[mine]

@@ -27,7 +27,7 @@ damping ratio), the modulation `ecc_pinion_um`, `ecc_gear_um` [um], `ecc_phase_p
 `path_resonance_hz` [Hz], `path_zeta`, `path_gain` (`MeasurementChain`, one resonance,
 applied after the simulation), the speed and load profiles `speed_end_rps`,
 `speed_fluct_pct`, `speed_fluct_bw_hz`, `load_fluct_pct`, `load_fluct_order`,
-`load_fluct_hz`, `load_fluct_bw_hz` (`gearjax.datasets.profile_axis`, solver "etdrk4"),
+`load_fluct_hz`, `load_fluct_bw_hz` (`gearjax.datasets.profile_axis`, method "etdrk4"),
 the rig's `bearing_stiffness_n_per_m` [N/m] and `tilt_stiffness_nm_per_rad` [N m/rad];
 geometry `module_mm`, `teeth_pinion`, `teeth_gear`, `helix_angle_deg`, `face_width_mm`
 (first stage; group-level axes right after `presets`: a grid value is one assembly per
@@ -84,12 +84,14 @@ MODULATION_KEYS = ("ecc_pinion_um", "ecc_gear_um", "ecc_phase_pinion_deg", "ecc_
                    "f_pt_um")
 CHAIN_KEYS = ("snr_db", "path_resonance_hz", "path_zeta", "path_gain")
 TOP_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "settle_s",
-            "fs_hz", "channels", "seed", "source", "solver", "precision", "faults") + tuple(EXTRA_AXES) \
+            "fs_hz", "channels", "seed", "source", "method", "precision", "faults") + tuple(EXTRA_AXES) \
     + tuple(GEOMETRY_AXES) + ("oversample",)
 OPTIONAL_KEYS = ("faults",) + tuple(EXTRA_AXES) + tuple(GEOMETRY_AXES) + ("oversample",)   # omitted from to_dict when absent (None)
-#: solvers of a dataset: "modal" (`gearjax.dynamics.modal.ModalSolver`, the fast batched
-#: path, default) or "etdrk4" (`Simulator.run_batch`, dense ETDRK4 at the Simulator's step)
-SOLVERS = ("modal", "etdrk4")
+#: methods of a dataset (`gearjax.dynamics.methods`): "modal" (`Modal`, the fast batched
+#: method, default) or "etdrk4" (`ETDRK4`, dense ETDRK4 at the Simulator's step)
+METHODS = ("modal", "etdrk4")
+#: earlier names of keys, read as the current ones (stores written before the rename)
+RENAMED_KEYS = {"solver": "method"}
 PRECISIONS = ("float64", "float32")
 ADVANCED_KEYS = ("vmap_width", "force_invalid_samples", "max_abs")
 REQUIRED_KEYS = ("presets", "speeds_rps", "loads_nm", "grades", "draws", "duration_s", "fs_hz")
@@ -106,7 +108,8 @@ class DatasetSpec:
     "bgu" = ideal gears); draws: random draws per combination; duration_s: kept signal
     [s]; settle_s: discarded transient [s] (None: the Simulator's default); fs_hz:
     sampling rate [Hz] (>= 6 x mesh frequency); channels: Simulator output channels;
-    seed: root PRNG seed; solver: "modal" (default) or "etdrk4" (`SOLVERS`);
+    seed: root PRNG seed; method: "modal" (default) or "etdrk4" (`METHODS`; the key
+    `solver` of earlier specs is read as `method`);
     precision: the modal solver's arithmetic, "float64" (default) or "float32" (stores are
     float32 either way; docs/performance.md has the accuracy); oversample: q (default
     none, i.e. 1): simulate on a grid q times finer and low-pass the accelerations before
@@ -149,7 +152,7 @@ class DatasetSpec:
     channels: tuple = ("vertical", "horizontal")
     seed: int = 0
     source: str = "bgu"
-    solver: str = "modal"
+    method: str = "modal"
     precision: str = "float64"
     oversample: Optional[int] = None
     vmap_width: int = 8
@@ -202,6 +205,10 @@ class DatasetSpec:
                     _known(f"advanced.{ak}", ak, ADVANCED_KEYS)
                     kw[ak] = av
             else:
+                if k in RENAMED_KEYS:
+                    if RENAMED_KEYS[k] in d:
+                        raise ValueError(f"{k}: the earlier name of {RENAMED_KEYS[k]!r}; give one of them")
+                    k = RENAMED_KEYS[k]
                 _known(k, k, TOP_KEYS + ("advanced",))
                 kw[k] = v
         for k in REQUIRED_KEYS:
@@ -377,7 +384,7 @@ def _validated(s: DatasetSpec) -> dict:
          "settle_s": _checks.number("settle_s", s.settle_s, 0.0, None, unit="s", optional=True),
          "channels": _string_list("channels", s.channels),
          "seed": check_seed(s.seed),
-         "solver": _checks.choice("solver", s.solver, SOLVERS),
+         "method": _checks.choice("method", s.method, METHODS),
          "precision": _checks.choice("precision", s.precision, PRECISIONS),
          "oversample": None if s.oversample is None else _checks.integer("oversample", s.oversample, 1, 64),
          "vmap_width": _checks.integer("advanced.vmap_width", s.vmap_width, 1, 4096),
@@ -402,9 +409,10 @@ def _validated(s: DatasetSpec) -> dict:
             and v["settle_s"] * v["fs_hz"] < 25 - 1e-9:
         raise ValueError(f"settle_s = {_checks.fmt(s.settle_s)} is outside its valid range with oversample = "
                          f"{v['oversample']}: [{25 / v['fs_hz']:g}, inf) s (the anti-alias filter's reach)")
-    if v["precision"] != "float64" and v["solver"] != "modal":
-        raise ValueError(f"precision = {v['precision']!r} is outside its valid range for solver = "
-                         f"{v['solver']!r} (float64 only; float32 needs solver = 'modal')")
+    if v["precision"] != "float64":
+        from ..dynamics.methods import refuse
+
+        refuse(v["method"], "float32", f"precision = {v['precision']!r}")
     return v
 
 
@@ -556,11 +564,12 @@ def _check_physics(s: DatasetSpec) -> None:
                 except ValueError as e:
                     raise ValueError(f"pitch_grade: {e} (preset {p})") from None
     _check_lane_geometry(s)
-    if s.faults is not None and s.solver == "etdrk4":
+    if s.faults is not None:
+        from ..dynamics.methods import refuse
+
         for e in s.faults:
             if e.random:
-                raise ValueError(f"faults[{e.index}].{e.random[0][0]}: random fault sizes need solver = 'modal' "
-                                 f"(solver = 'etdrk4' takes fixed faults only)")
+                refuse(s.method, "random_fault_sizes", f"faults[{e.index}].{e.random[0][0]} (a random fault size)")
     if s.path_resonance_hz is not None:
         # the chain's linear convolution: the path's response decays within the record
         # (14 time constants, `MeasurementChain.check_signal`)

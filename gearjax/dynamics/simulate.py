@@ -48,6 +48,7 @@ from .ode import OdeModel, static_equilibrium
 from .speed import LoadProfile, SpeedProfile, stack_profiles
 from .antialias import HALF_PERIODS, check_oversample, decimate_centred, fine_grid
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
+from .methods import ETDRK4, AbstractMethod, AbstractSolver, ETDRK4Solver, lead_axis, refuse
 from .train import TrainConfig, check_zeta
 
 __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
@@ -160,12 +161,18 @@ class Simulator(eqx.Module):
     its compile is not cheaper than reverse mode's). This solver only: `ModalSolver` stays in
     reverse mode.
 
+    method: how it is solved, a value (`gearjax.dynamics.methods`): `ETDRK4(max_step_us,
+    adjoint)` (the default, built from max_step_us and adjoint) or `Modal(...)` (the fast
+    batched method); what a method does not support is refused by name here, before any
+    work (`methods.SUPPORT`, `gearjax info --methods`). `solver` is the method's solver of
+    this problem (`AbstractSolver`); `__call__`, `run`, `run_batch` and `simulate` run it.
+
     The arrays (`system`, `mats`, the channel rows) are pytree leaves: a Simulator with
     other damping (`with_damping`) or other propagators reuses the compiled code.
     """
 
     system: System
-    mats: ETDMatrices
+    mats: Optional[ETDMatrices]             # ETDRK4's propagators (None under another method)
     rows: jnp.ndarray                       # (n_linear_channels, n) acceleration -> channel
     train: TrainConfig = eqx.field(static=True)
     fs_hz: float = eqx.field(static=True)
@@ -184,12 +191,14 @@ class Simulator(eqx.Module):
     n_lead_fine: int = eqx.field(static=True, default=0)    # the integration grid (fs_hz * oversample)
     n_out_fine: int = eqx.field(static=True, default=0)
     adjoint: Optional[diffrax.AbstractAdjoint] = eqx.field(static=True, default=None)
+    method: AbstractMethod = eqx.field(static=True, default=ETDRK4())
+    modal: Optional[AbstractSolver] = None  # the bound solver of a method other than ETDRK4
 
     def __init__(self, train: TrainConfig, fs_hz: float, duration_s: float, settle_s: Optional[float] = None,
                  max_step_us: float = 10.0, contact_loss: bool = False, channels: Optional[Sequence[str]] = None,
                  zeta=None, n_phase: int = 512, phase: str = "state", excitation_table: Optional[int] = None,
                  faults=None, tach_pulses_per_rev: int = 1, oversample: int = 1, load_centre: str = "fixed",
-                 adjoint: Optional[diffrax.AbstractAdjoint] = None):
+                 adjoint: Optional[diffrax.AbstractAdjoint] = None, method: Optional[AbstractMethod] = None):
         if not isinstance(train, TrainConfig):
             raise ValueError(f"train must be a TrainConfig (e.g. gearjax.get_train('khk')), "
                              f"got {type(train).__name__}")
@@ -208,6 +217,19 @@ class Simulator(eqx.Module):
         if zeta is not None:
             check_zeta(zeta)
         _check_adjoint(adjoint)
+        if method is None:
+            method = ETDRK4(max_step_us=step_us, adjoint=adjoint)
+        elif not isinstance(method, AbstractMethod):
+            raise ValueError(f"method must be a method value (gearjax.ETDRK4(), gearjax.Modal()), "
+                             f"got {type(method).__name__}")
+        elif adjoint is not None and isinstance(adjoint, diffrax.ForwardMode):
+            refuse(method.name, "forward_mode", "adjoint = ForwardMode()")
+        elif step_us != 10.0 or adjoint is not None:
+            raise ValueError(f"max_step_us / adjoint are ETDRK4's options: give them in method = ETDRK4(...), "
+                             f"not beside method = {type(method).__name__}(...)")
+        if isinstance(method, ETDRK4):
+            step_us, adjoint = method.max_step_us, method.adjoint
+        self._refuse_unsupported(method, train, contact_loss, load_centre, faults, channels)
         n_out = int(round(dur * fs))
         if n_out < 2:
             raise ValueError(f"duration_s = {_checks.fmt(duration_s)} is outside its valid range "
@@ -235,7 +257,7 @@ class Simulator(eqx.Module):
         lin = tuple(nm for nm in names if nm in rows)
         self.system = system
         self.squarings = etd_squarings(system, h)
-        self.mats = etd_matrices(system, h, self.squarings)
+        self.mats = etd_matrices(system, h, self.squarings) if isinstance(method, ETDRK4) else None
         self.rows = jnp.asarray(np.stack([rows[nm] for nm in lin])) if lin else jnp.zeros((0, system.n))
         self.train = train
         self.fs_hz = fs
@@ -252,6 +274,33 @@ class Simulator(eqx.Module):
         self.oversample = q
         self.n_lead_fine, self.n_out_fine = fine_grid(n_lead, n_out, q)
         self.adjoint = adjoint
+        self.method = method
+        self.modal = None if isinstance(method, ETDRK4) else method.bind(self)
+
+    @staticmethod
+    def _refuse_unsupported(method, train, contact_loss, load_centre, faults, channels) -> None:
+        """What `method` does not support, refused by name before any work (`methods.SUPPORT`)."""
+        from ..mesh.faults import FaceFault, parse_fault
+
+        name = method.name
+        if contact_loss:
+            refuse(name, "contact_loss", "contact_loss = True")
+        if load_centre == "moving":
+            refuse(name, "moving_load_centre", "load_centre = 'moving'")
+        for f in faults or ():
+            f = parse_fault(f) if isinstance(f, str) else f
+            if isinstance(f, FaceFault) and f.contact == "bgu":
+                refuse(name, "through_face_bgu", "faults: FaceFault contact = 'bgu'")
+        for nm in channels or ():
+            if nm in TACH_CHANNELS:
+                refuse(name, "tach_channels", f"channels: {nm!r}")
+            if nm in ("speed_in", "speed_out") or nm.startswith(("mesh_force_", "dte_")):
+                refuse(name, "speed_channels", f"channels: {nm!r}")
+
+    @property
+    def solver(self) -> AbstractSolver:
+        """The method's solver of this problem (`gearjax.dynamics.methods.AbstractSolver`)."""
+        return ETDRK4Solver(sim=self) if self.modal is None else self.modal
 
     # ---------------------------------------------------------------- properties
     @property
@@ -285,6 +334,7 @@ class Simulator(eqx.Module):
         """The same simulator with other (static) squaring counts of its propagators, e.g.
         the largest over several systems, so that one compiled program serves them all
         (`with_system`); more squarings than a system's norm needs keep its accuracy."""
+        self._etdrk4_only("with_squarings")
         sq = tuple(int(k) for k in squarings)
         if len(sq) != len(self.squarings) or min(sq) < 0:
             raise ValueError(f"squarings = {squarings!r} must be {len(self.squarings)} counts >= 0")
@@ -296,13 +346,25 @@ class Simulator(eqx.Module):
         """The same simulator differentiated by another diffrax adjoint (None: the default,
         reverse mode), e.g. `diffrax.ForwardMode()` for `jax.jvp`."""
         _check_adjoint(adjoint)
+        if adjoint is not None:
+            refuse(self.method.name, "forward_mode" if isinstance(adjoint, diffrax.ForwardMode) else "reverse_mode",
+                   f"adjoint = {type(adjoint).__name__}()")
+        self._etdrk4_only("with_adjoint")
         new = copy.copy(self)
         object.__setattr__(new, "adjoint", adjoint)
+        object.__setattr__(new, "method", ETDRK4(max_step_us=self.method.max_step_us, adjoint=adjoint))
         return new
+
+    def _etdrk4_only(self, what: str) -> None:
+        if not isinstance(self.method, ETDRK4):
+            raise ValueError(f"{what} is an option of method ETDRK4, this Simulator's method is "
+                             f"{type(self.method).__name__}")
 
     def with_system(self, system: System) -> "Simulator":
         """The same simulator on another assembled system of the same shapes (e.g. another
         GMS table or damping); the propagators are recomputed for it (traceable)."""
+        if self.modal is not None:
+            return eqx.tree_at(lambda s: (s.system, s.modal), self, (system, self.modal.with_system(system)))
         mats = etd_matrices(system, self.h, self.squarings)
         return eqx.tree_at(lambda s: (s.system, s.mats), self, (system, mats))
 
@@ -311,7 +373,13 @@ class Simulator(eqx.Module):
         """Validate (speed [rps], load [N m]) on the host, numbers or profiles (their whole
         range; `limits.check_operating_point`), and that the tach channels' edges are at
         least 4 samples apart; returns them (numbers as floats)."""
+        if isinstance(speed_rps, SpeedProfile) or isinstance(load_nm, LoadProfile):
+            refuse(self.method.name, "speed_profile",
+                   "speed_rps (a SpeedProfile)" if isinstance(speed_rps, SpeedProfile) else "load_nm (a LoadProfile)")
         speed, load = check_operating_point(self.train, self.fs_hz, speed_rps, load_nm)
+        if self.modal is not None and speed > self.method.max_speed_rps:
+            raise ValueError(f"speed_rps = {speed:g} is outside its valid range (0, {self.method.max_speed_rps:g}] "
+                             f"rps (Modal max_speed_rps, the event bound)")
         top = speed.bounds_rps()[1] if isinstance(speed, SpeedProfile) else speed
         for nm in set(self.channel_names) & set(TACH_CHANNELS):
             dof = self.system.motor_dof if nm == "tach" else self.system.brake_dof
@@ -338,7 +406,12 @@ class Simulator(eqx.Module):
         settling lead; a crowned mesh's loaded GMS is solved at the profile's mean torque);
         excitations: one per stage (an `AbstractExcitation`, e.g. `MeshExcitation`), or None for
         ideal gears. A non-finite speed or load number is refused: a ValueError when it
-        is concrete, `eqx.error_if` when traced (an error, or NaNs under EQX_ON_ERROR=nan)."""
+        is concrete, `eqx.error_if` when traced (an error, or NaNs under EQX_ON_ERROR=nan).
+        Under a method other than ETDRK4 its solver runs the draw as a batch of one."""
+        if self.modal is not None:
+            if isinstance(speed_rps, SpeedProfile) or isinstance(load_nm, LoadProfile):
+                refuse(self.method.name, "speed_profile", "speed_rps / load_nm (a profile)")
+            return self.modal(lead_axis(speed_rps), lead_axis(load_nm), lead_axis(excitations))[0]
         speed_rps = _finite("speed_rps", speed_rps, SpeedProfile)
         load_nm = _finite("load_nm", load_nm, LoadProfile)
         static_load = load_nm.mean_nm if isinstance(load_nm, LoadProfile) else load_nm
@@ -384,6 +457,8 @@ class Simulator(eqx.Module):
         """Jitted `__call__` of one draw: array (n_channels, T). Numbers go in as float64
         arrays: `eqx.filter_jit` holds a Python float static, so each new speed or load
         would compile a program of its own."""
+        if self.modal is not None:
+            return self.modal.run_batch(lead_axis(speed_rps), lead_axis(load_nm), lead_axis(excitations))[0]
         speed, load = _operand(speed_rps, SpeedProfile), _operand(load_nm, LoadProfile)
         _finite("speed_rps", speed, SpeedProfile)
         _finite("load_nm", load, LoadProfile)
@@ -392,7 +467,17 @@ class Simulator(eqx.Module):
     def run_batch(self, speed_rps, load_nm, excitations):
         """Jitted vmap of `__call__` over draws: speed/load (B,) numbers, one number or
         profile shared by every draw, or a list of B profiles (`speed.stack_profiles`);
-        excitations with leading axis B (or None)."""
+        excitations with leading axis B (or None). Runs this Simulator's method."""
+        if self.modal is not None:
+            if isinstance(speed_rps, (SpeedProfile, list)) or isinstance(load_nm, (LoadProfile, list)):
+                refuse(self.method.name, "speed_profile", "speed_rps / load_nm (profiles)")
+            lead = {np.shape(v)[0] for v in jax.tree_util.tree_leaves((speed_rps, load_nm, excitations))
+                    if np.ndim(v)}
+            if not lead:
+                raise ValueError("run_batch needs a batch axis: per-draw speeds, loads or excitations")
+            b = lead.pop()
+            return self.modal.run_batch(np.broadcast_to(np.asarray(speed_rps, float), (b,)),
+                                        np.broadcast_to(np.asarray(load_nm, float), (b,)), excitations)
         speed, sa = _batch_operand(speed_rps, SpeedProfile)
         load, la = _batch_operand(load_nm, LoadProfile)
         if sa is None and la is None and excitations is None:
@@ -435,7 +520,9 @@ class Simulator(eqx.Module):
             outs.append(y)
         y = np.concatenate(outs, 0)
         ch = {nm: y[:, i, :] for i, nm in enumerate(self.channel_names)}
-        meta = {"settle_s": self.settle_s, "steps_per_sample": self.steps, "draws": draws, "seed": seed}
+        steps = self.steps if self.modal is None else self.modal.st.S
+        meta = {"settle_s": self.settle_s, "steps_per_sample": steps, "draws": draws, "seed": seed,
+                "method": self.method.name}
         speed_f, load_f = speed, load
         if isinstance(speed, SpeedProfile):
             t = self.times()

@@ -6,6 +6,7 @@ call through `diffrax.diffeqsolve`, and the jitted `run_batch` and `fast_run_bat
 from __future__ import annotations
 
 import math
+import typing
 from typing import Any, Optional, Sequence
 
 import diffrax
@@ -17,6 +18,7 @@ import numpy as np
 from ... import _checks
 from ..antialias import decimate_centred
 from ..assembly import System, with_damping
+from ..methods import AbstractSolver, refuse
 from ._diffrax import ModalETDRK4, ModalTerm
 from ._draws import (_combine, _Draws, _exc_force, _exc_mean, _MeshDraw, _tabulate, _with_fault_force,
                      excitation_has_jumps)
@@ -47,11 +49,13 @@ def _channel_kinds(names: Sequence[str], lin: Sequence[str], system: System) -> 
         elif nm.startswith("dte_"):
             out.append(("dte", int(nm.rsplit("_", 1)[1])))
         else:
+            refuse("modal", "tach_channels" if nm.startswith("tach") else "speed_channels", f"channels: {nm!r}")
             raise ValueError(f"channels: {nm!r} is not supported by the modal solver")
     return tuple(out)
 
 
-class ModalSolver(eqx.Module):
+@typing.final
+class ModalSolver(AbstractSolver):
     """The fast batched path of a `Simulator` (package doc): the same system, output grid
     and channels, solved by `ModalETDRK4` in diffrax.
 
@@ -98,15 +102,11 @@ class ModalSolver(eqx.Module):
         if not isinstance(sim, Simulator):
             raise ValueError(f"sim must be a Simulator, got {type(sim).__name__}")
         if sim.contact_loss:
-            raise ValueError("contact_loss = True is not supported by the modal solver (the clipped mesh "
-                             "force is not linear in the state); use the Simulator's own solver")
+            refuse("modal", "contact_loss", "contact_loss = True")
         if any(m.moving_load_centre for m in sim.system.meshes):
-            raise ValueError("load_centre = 'moving' is not supported by the modal solver (its mesh coupling "
-                             "is rank one along h0); use the Simulator's own solver")
+            refuse("modal", "moving_load_centre", "load_centre = 'moving'")
         if any(m.angle is not None for m in sim.system.meshes):
-            raise ValueError("faults: the group's through-face convention (FaceFault contact = 'bgu') turns the "
-                             "mesh's line of action, which the modal solver (rank one along a fixed h0) does not "
-                             "support; use the Simulator's own solver, or contact 'kept' or 'lost'")
+            refuse("modal", "through_face_bgu", "faults: FaceFault contact = 'bgu' (use contact 'kept' or 'lost')")
         if sim.system.modal_c is None:
             raise ValueError("the simulator's system has no modal damping (modal_c); the modal solver "
                              "needs C diagonal in the modes of (K_mean, M)")
@@ -192,6 +192,13 @@ class ModalSolver(eqx.Module):
         traceable, exact gradients)."""
         plan = _build_plan(system, self.st, self.rows, self.lin_names)
         return eqx.tree_at(lambda s: (s.system, s.plan), self, (system, plan))
+
+    def with_fault_forces(self, forces: tuple) -> "ModalSolver":
+        """The same solver with other per-mesh fault displacement forces (None: none), e.g.
+        none where a dataset gives each draw its own faulty table and force."""
+        if len(forces) != self.st.n_mesh:
+            raise ValueError(f"forces: {len(forces)} given, the train has {self.st.n_mesh} meshes")
+        return eqx.tree_at(lambda s: s.fault_forces, self, tuple(forces), is_leaf=lambda x: x is None)
 
     def aligned(self, system: System) -> System:
         """Another concrete system of the same structure (e.g. other rig stiffnesses) with
