@@ -187,3 +187,29 @@ def test_info_methods_prints_the_table(capsys):
     assert set(rows) == set(M.FEATURES) and out["methods"] == ["etdrk4", "modal"]
     assert rows["contact_loss"]["support"] == {"etdrk4": True, "modal": False}
     assert rows["float32"]["refusal"]["etdrk4"] == M.SUPPORT["etdrk4"]["float32"]
+
+
+def test_calibration_with_both_methods():
+    """The calibration's basis solved by each method (`CalibrationConfig.solution_method`):
+    the predicted RMS of every point within the modal method's documented 0.5 %, its order
+    amplitudes (orders 17, 34: the mesh lines) within 1 % (issue 14's criteria), on
+    tests/calib_problem.py's spur problem (its ETDRK4 basis program is the one the
+    calibration tests compile)."""
+    import dataclasses
+
+    import jax.numpy as jnp
+    from calib_problem import BASE, table
+
+    from gearjax.calibrate import CalibrationConfig, CalibrationProblem
+
+    cfg = CalibrationConfig(**BASE, free=("damping", "error_scale", "gain"), method="profile")
+    with pytest.raises(ValueError, match="max_step_us = 5 is an option of solution_method 'etdrk4'"):
+        dataclasses.replace(cfg, solution_method="modal", max_step_us=5.0).check()
+    e = CalibrationProblem(table(), cfg)
+    m = CalibrationProblem(table(), dataclasses.replace(cfg, solution_method="modal"))
+    assert m.basis.sim.method.name == "modal" and e.basis.sim.method.name == "etdrk4"
+    u = jnp.asarray(e.u0)
+    (re, ae), (rm, am) = (p.objective.predictions(u, p.gram(u)) for p in (e, m))     # log RMS, log amplitudes
+    d_rms, d_amp = np.expm1(np.asarray(rm - re)), np.expm1(np.asarray(am - ae))
+    assert np.max(np.abs(d_rms)) < 0.005, d_rms
+    assert np.max(np.abs(d_amp)) < 0.01, d_amp

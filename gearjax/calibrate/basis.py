@@ -216,7 +216,7 @@ class Basis(eqx.Module):
 
 def _spectra(sim, excitations, speed, load, rows, damping, shape, n_modes):
     sim = sim.with_damping(zeta_per_mode(damping, n_modes))
-    y = jax.vmap(lambda s, l, e: sim(s, l, e))(speed, load, excitations)          # (R, C, n)
+    y = sim.solver(speed, load, excitations)                                    # (R, C, n): the method's solve
     return jnp.fft.rfft(y, axis=-1)[rows].reshape(*shape, -1)
 
 
@@ -269,7 +269,8 @@ def basis_stats_vjp(basis: Basis, damping, cotangent: Spectra):
     """Vector-Jacobian product of `Basis.stats` w.r.t. the damping values (k,) (through the
     spectra and their reduction, `Spectra`): forward mode for k <= FORWARD_MAX_GROUPS,
     reverse mode above."""
-    f = _spectra_jvp_dot if damping.shape[0] <= FORWARD_MAX_GROUPS else _spectra_vjp
+    forward = damping.shape[0] <= FORWARD_MAX_GROUPS and basis.sim.method.supports("forward_mode")
+    f = _spectra_jvp_dot if forward else _spectra_vjp
     return f(basis.sim, basis.excitations, basis.speed, basis.load, basis.rows, damping, basis.shape,
              basis.n_modes, basis.weights, basis.bins, (cotangent.X, cotangent.gram, cotangent.X_lines))
 

@@ -72,7 +72,9 @@ class CalibrationConfig:
     the profile-error tolerances (DIN 3962 / ISO 1328 via `ProfileErrorSpec`), scaled by
     the error-scale parameters; damping_frame: what the modal damping acts on,
     "elastic" or "absolute" (None: the preset's rig); fs_hz, duration_s, settle_s,
-    max_step_us: the simulator's numerics; draws, seed: the profile-error draws of every point (common random numbers);
+    max_step_us: the simulator's numerics; solution_method: how the basis is solved,
+    "etdrk4" (default; max_step_us is its step) or "modal" (`gearjax.dynamics.methods`:
+    reverse-mode gradients only, so the damping VJP runs in reverse mode); draws, seed: the profile-error draws of every point (common random numbers);
     torques: N m per load label (used when the table has no load_nm and torque is not
     free, and as the start of free torques); hold_torques: labels whose torque stays at
     `torques[label]` when torque is free (the response is homogeneous in load and error
@@ -98,6 +100,7 @@ class CalibrationConfig:
     duration_s: float = 0.04
     settle_s: float = 0.04
     max_step_us: float = 10.0
+    solution_method: str = "etdrk4"
     oversample: int = 1
     draws: int = 2
     seed: int = 0
@@ -125,6 +128,12 @@ class CalibrationConfig:
         preset(self.preset)
         check_free(self.free)
         _checks.choice("method", self.method, METHODS)
+        from ..dynamics.methods import METHODS as SOLUTION_METHODS
+
+        _checks.choice("solution_method", self.solution_method, tuple(SOLUTION_METHODS))
+        if self.solution_method != "etdrk4" and self.max_step_us != 10.0:
+            raise ValueError(f"max_step_us = {self.max_step_us:g} is an option of solution_method 'etdrk4', "
+                             f"not of {self.solution_method!r}")
         if self.damping_frame is not None:
             _checks.choice("damping_frame", self.damping_frame, DAMPING_FRAMES)
         for name in ("draws", "damping_groups", "max_iter", "patience", "oversample"):

@@ -39,16 +39,28 @@ def _channels(cfg: CalibrationConfig, train, df) -> tuple:
 
 def _simulator(cfg: CalibrationConfig, train, channels: tuple):
     """The basis simulator of a configuration (phase "nominal": smooth in the parameters)."""
+    from ..dynamics.methods import ETDRK4, method_named
     from ..dynamics.simulate import Simulator
 
+    method = ETDRK4(max_step_us=cfg.max_step_us) if cfg.solution_method == "etdrk4" \
+        else method_named(cfg.solution_method)
     return Simulator(train, fs_hz=cfg.fs_hz, duration_s=cfg.duration_s, settle_s=cfg.settle_s,
-                     max_step_us=cfg.max_step_us, channels=channels, phase="nominal", oversample=cfg.oversample)
+                     channels=channels, phase="nominal", oversample=cfg.oversample, method=method)
 
 
 def common_template(template, simulators):
     """`template` with the largest squaring counts of itself and `simulators` (unchanged
     when it already has them): one compiled program then serves all their systems
     (`Simulator.with_squarings`)."""
+    if template.modal is not None:
+        # the modal method's static plan (excited modes, GMS jump cells, event bounds) must be
+        # the template's for its program to serve another system
+        for s in simulators:
+            if s.modal.st != template.modal.st:
+                raise ValueError("geometry: under solution_method 'modal' every geometry must keep the "
+                                 "template's modal plan (excited modes, GMS jump cells); this one does not, "
+                                 "use solution_method 'etdrk4'")
+        return template
     sq = tuple(max(counts) for counts in zip(template.squarings, *(s.squarings for s in simulators)))
     return template if sq == template.squarings else template.with_squarings(sq)
 
@@ -195,7 +207,7 @@ class CalibrationProblem:
                             cfg.band_hz, cfg.orders)
         new = copy.copy(self)
         new.config, new.n_solves = cfg, 0
-        new.basis = eqx.tree_at(lambda b: b.sim, basis, template.with_system(own.system))
+        new.basis = eqx.tree_at(lambda b: b.sim, basis, template.with_system(template.solver.aligned(own.system)))
         return new
 
     # ------------------------------------------------------------ evaluations (counted)

@@ -110,7 +110,10 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
               settle_s: float = typer.Option(0.04, "--settle", help="Discarded transient [s]."),
               draws: int = typer.Option(2, "--draws", help="Profile-error draws per point."),
               seed: int = typer.Option(0, "--seed", help="Random seed of the draws."),
-              method: str = typer.Option("profile", "--method", help="adam | lbfgs | profile."),
+              method: str = typer.Option("profile", "--method", help="The optimiser: adam | lbfgs | profile."),
+              solution_method: str = typer.Option("etdrk4", "--solution-method",
+                                                  help="How the basis is solved: etdrk4 | modal "
+                                                       "(`gearjax info --methods`)."),
               max_iter: int = typer.Option(100, "--max-iter", help="Largest number of iterations."),
               as_json: bool = JsonOpt):
     """Calibrate a preset to measured RMS levels; writes the fit JSON."""
@@ -119,7 +122,7 @@ def calibrate(measured: Path = typer.Option(..., "--measured", help=_MEASURED_HE
     check_outputs([("--out", out, "json"), ("--plot", plot, "figure")], [("--measured", measured)])
     cfg = CalibrationConfig(preset=preset, free=_split(free), grade=grade, damping_frame=damping_frame, fs_hz=fs_hz,
                             duration_s=duration_s, settle_s=settle_s, draws=draws, seed=seed, method=method,
-                            max_iter=max_iter, oversample=oversample, hold_torques=_split(hold_torque),
+                            solution_method=solution_method, max_iter=max_iter, oversample=oversample, hold_torques=_split(hold_torque),
                             geometry=_parse_pairs(geometry, "--geometry", "FIELD=VALUE (e.g. module_mm=2.5)") or None,
                             torques=_parse_pairs(torque, "--torque", "LABEL=NM") or None, channels=_split(channels) or None,
                             orders=_orders(orders), progress=not as_json).check()
