@@ -57,37 +57,37 @@ INDICATORS = ("rms", "kurtosis", "fm0", "fm4", "envelope_rms", "envelope_kurtosi
 
 
 # ---------------------------------------------------------------------- numpy
-def time_synchronous_average(x, fs, *, speed_hz=None, tach=None, pulses_per_rev: int = 1,
+def time_synchronous_average(x, fs_hz, *, speed_rps=None, tach=None, pulses_per_rev: int = 1,
                              samples_per_rev: int = 1024, shaft_ratio: float = 1.0) -> np.ndarray:
-    """TSA (one revolution, `samples_per_rev` points) of x (sampled at fs [Hz]) over the
-    revolutions of a shaft turning at shaft_ratio x the reference (tach / speed_hz)
+    """TSA (one revolution, `samples_per_rev` points) of x (sampled at fs_hz [Hz]) over the
+    revolutions of a shaft turning at shaft_ratio x the reference (tach / speed_rps)
     shaft's speed: e.g. 17 / 38 for the output gear of a 17:38 pair measured with an
-    input-shaft tach. Give speed_hz (the reference shaft's speed [rps], constant or per
+    input-shaft tach. Give speed_rps (the reference shaft's speed [rps], constant or per
     sample) or tach (its pulse train, `pulses_per_rev` rising edges per revolution)."""
     ratio = _checks.number("shaft_ratio", shaft_ratio, 0.0, 1e4, lo_open=True)
     spr = _checks.integer("samples_per_rev", samples_per_rev, 8, 1_000_000)
     if tach is not None:
-        if speed_hz is not None:
-            raise ValueError("give one of speed_hz or tach, not both")
+        if speed_rps is not None:
+            raise ValueError("give one of speed_rps or tach, not both")
         ppr = _checks.integer("pulses_per_rev", pulses_per_rev, 1, 100_000)
         if ratio == 1.0:
-            r = S.angular_resample(x, fs, tach=tach, pulses_per_rev=ppr, samples_per_rev=spr)
+            r = S.angular_resample(x, fs_hz, tach=tach, pulses_per_rev=ppr, samples_per_rev=spr)
             return S.tsa(r.x, spr)
-        edges = S.tach_edges(np.asarray(tach, np.float64), float(fs))
+        edges = S.tach_edges(np.asarray(tach, np.float64), float(fs_hz))
         if edges.size < 2:
             raise ValueError(f"tach has {edges.size} rising edges; need at least 2")
         n = np.asarray(x).size
-        t = np.arange(n) / float(fs)
+        t = np.arange(n) / float(fs_hz)
         ang = np.interp(t, edges, np.arange(edges.size) / ppr)        # reference revolutions
         speed = np.gradient(ang, t)
         speed = np.where(speed > 0, speed, np.max(speed))
-        r = S.angular_resample(np.asarray(x, np.float64)[(t >= edges[0]) & (t <= edges[-1])], fs,
-                               speed_hz=speed[(t >= edges[0]) & (t <= edges[-1])] * ratio, samples_per_rev=spr)
+        r = S.angular_resample(np.asarray(x, np.float64)[(t >= edges[0]) & (t <= edges[-1])], fs_hz,
+                               speed_rps=speed[(t >= edges[0]) & (t <= edges[-1])] * ratio, samples_per_rev=spr)
         return S.tsa(r.x, spr)
-    if speed_hz is None:
-        raise ValueError("give speed_hz (the reference shaft's speed [rps]) or tach")
-    sp = np.asarray(speed_hz, np.float64) * ratio
-    r = S.angular_resample(x, fs, speed_hz=sp if sp.ndim else float(sp), samples_per_rev=spr)
+    if speed_rps is None:
+        raise ValueError("give speed_rps (the reference shaft's speed [rps]) or tach")
+    sp = np.asarray(speed_rps, np.float64) * ratio
+    r = S.angular_resample(x, fs_hz, speed_rps=sp if sp.ndim else float(sp), samples_per_rev=spr)
     return S.tsa(r.x, spr)
 
 
@@ -164,21 +164,21 @@ def indicators_of_tsa(tsa, mesh_order: int, n_harmonics: Optional[int] = None, s
             "envelope_rms": float(np.sqrt(np.mean(env**2))), "envelope_kurtosis": math.nan if zero else _kurt(env)}
 
 
-def condition_indicators(x, fs, mesh_order: int, *, speed_hz=None, tach=None, pulses_per_rev: int = 1,
+def condition_indicators(x, fs_hz, mesh_order: int, *, speed_rps=None, tach=None, pulses_per_rev: int = 1,
                          samples_per_rev: Optional[int] = None, shaft_ratio: float = 1.0,
                          n_harmonics: Optional[int] = None, sidebands: int = 1) -> dict:
     """TSA of x over the shaft's revolutions, then `indicators_of_tsa`. mesh_order: teeth
     of the monitored gear (on the shaft turning at shaft_ratio x the reference's speed);
     samples_per_rev default: the next power of two at or above both 8 x mesh_order and
-    fs / (the shaft's mean speed), so the angular rate is at least the time rate (no
+    fs_hz / (the shaft's mean speed), so the angular rate is at least the time rate (no
     anti-alias low-pass: the TSA keeps the record's whole band), at least 256. Also
     returns samples_per_rev."""
     mo = _checks.integer("mesh_order", mesh_order, 1, 100_000)
     if samples_per_rev is None:
-        fs_ = _checks.number("fs", fs, 0.0, None, lo_open=True, unit="Hz")
+        fs_ = _checks.number("fs_hz", fs_hz, 0.0, None, lo_open=True, unit="Hz")
         ratio = _checks.number("shaft_ratio", shaft_ratio, 0.0, 1e4, lo_open=True)
-        if speed_hz is not None:
-            mean_speed = float(np.mean(np.asarray(speed_hz, np.float64))) * ratio
+        if speed_rps is not None:
+            mean_speed = float(np.mean(np.asarray(speed_rps, np.float64))) * ratio
         elif tach is not None:
             edges = S.tach_edges(np.asarray(tach, np.float64), fs_)
             ppr = _checks.integer("pulses_per_rev", pulses_per_rev, 1, 100_000)
@@ -187,7 +187,7 @@ def condition_indicators(x, fs, mesh_order: int, *, speed_hz=None, tach=None, pu
             mean_speed = 0.0
         need = max(8 * mo, fs_ / mean_speed if mean_speed > 0 else 0.0, 256)
         samples_per_rev = 1 << int(math.ceil(math.log2(need) - 1e-12))
-    tsa = time_synchronous_average(x, fs, speed_hz=speed_hz, tach=tach, pulses_per_rev=pulses_per_rev,
+    tsa = time_synchronous_average(x, fs_hz, speed_rps=speed_rps, tach=tach, pulses_per_rev=pulses_per_rev,
                                    samples_per_rev=samples_per_rev, shaft_ratio=shaft_ratio)
     out = indicators_of_tsa(tsa, mo, n_harmonics, sidebands)
     out["samples_per_rev"] = int(samples_per_rev)
@@ -195,21 +195,21 @@ def condition_indicators(x, fs, mesh_order: int, *, speed_hz=None, tach=None, pu
 
 
 # ---------------------------------------------------------------------- jax
-def resample_constant_speed_jnp(x, fs: float, speed_hz: float, samples_per_rev: int, n_rev: Optional[int] = None):
-    """x (..., T) at fs [Hz] to uniform shaft angle at a constant speed [rps] (linear
+def resample_constant_speed_jnp(x, fs_hz: float, speed_rps: float, samples_per_rev: int, n_rev: Optional[int] = None):
+    """x (..., T) at fs_hz [Hz] to uniform shaft angle at a constant speed [rps] (linear
     interpolation; differentiable in x): (..., n_rev x samples_per_rev), n_rev default all
-    whole revolutions. No anti-alias filter: samples_per_rev x speed should be >= fs, or x
+    whole revolutions. No anti-alias filter: samples_per_rev x speed should be >= fs_hz, or x
     band-limited below samples_per_rev x speed / 2."""
     x = jnp.asarray(x)
     T = x.shape[-1]
     spr = _checks.integer("samples_per_rev", samples_per_rev, 8, 1_000_000)
-    fs = _checks.number("fs", fs, 0.0, None, lo_open=True, unit="Hz")
-    sp = _checks.number("speed_hz", speed_hz, 0.0, None, lo_open=True, unit="rps")
-    whole = int(math.floor((T - 1) / fs * sp + 1e-9))
+    fs_hz = _checks.number("fs_hz", fs_hz, 0.0, None, lo_open=True, unit="Hz")
+    sp = _checks.number("speed_rps", speed_rps, 0.0, None, lo_open=True, unit="rps")
+    whole = int(math.floor((T - 1) / fs_hz * sp + 1e-9))
     n_rev = whole if n_rev is None else _checks.integer("n_rev", n_rev, 1, whole)
     if n_rev < 1:
         raise ValueError("the record covers less than one whole revolution")
-    u = jnp.arange(n_rev * spr) / spr / sp * fs        # fractional sample index of each angle
+    u = jnp.arange(n_rev * spr) / spr / sp * fs_hz        # fractional sample index of each angle
     i0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, T - 2)
     w = u - i0
     return x[..., i0] * (1.0 - w) + x[..., i0 + 1] * w

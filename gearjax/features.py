@@ -212,7 +212,7 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
         if constant:
             return _resample(xa, fs, sp * ratio, spr, t_edge, t_end)
         rows = np.atleast_2d(np.asarray(xa))
-        r = [S.angular_resample(row, fs, speed_hz=prof * ratio, samples_per_rev=spr, antialias=False).x
+        r = [S.angular_resample(row, fs, speed_rps=prof * ratio, samples_per_rev=spr, antialias=False).x
              for row in rows]
         n = min(len(a) for a in r)
         out = np.stack([a[:n] for a in r])

@@ -68,36 +68,36 @@ def _check_band(band, fs: float) -> tuple[float, float]:
     except (TypeError, ValueError):
         raise ValueError(f"band must be a (low_hz, high_hz) pair, got {band!r}") from None
     if not (0.0 <= lo < hi <= fs / 2):
-        raise ValueError(f"band must satisfy 0 <= low < high <= fs/2 = {fs / 2:g} Hz, got {band!r}")
+        raise ValueError(f"band must satisfy 0 <= low < high <= fs_hz/2 = {fs / 2:g} Hz, got {band!r}")
     return lo, hi
 
 
 # --------------------------------------------------------------------------- RMS / PSD
-def rms(x, fs=None, band=None, *, method: str = "fft", filter_order: int = 4,
+def rms(x, fs_hz=None, band=None, *, method: str = "fft", filter_order: int = 4,
         remove_mean: bool = True) -> float:
     """Root-mean-square value of ``x`` (same unit as ``x``).
 
     ``remove_mean`` (default) subtracts the mean first, i.e. the AC RMS = standard
     deviation; accelerometer records usually carry an electrical DC offset.
-    With ``band=(low_hz, high_hz)`` (needs ``fs`` in Hz) the RMS is band-limited:
+    With ``band=(low_hz, high_hz)`` (needs ``fs_hz`` in Hz) the RMS is band-limited:
     ``method="fft"`` sums single-sided power of the rFFT bins with
     low <= f <= high (Parseval; exact for the record), ``method="butter"`` applies a
     zero-phase Butterworth band-pass (``scipy.signal.sosfiltfilt``, order
-    ``filter_order``; low-pass if low == 0, high-pass if high == fs/2).
+    ``filter_order``; low-pass if low == 0, high-pass if high == fs_hz/2).
     """
     a = _as_1d(x, "x")
     if remove_mean:
         a = a - a.mean()
     if band is None:
         return float(np.sqrt(np.mean(a * a)))
-    if fs is None:
-        raise ValueError("fs is required when band is given")
-    fs = _positive(fs, "fs")
-    lo, hi = _check_band(band, fs)
+    if fs_hz is None:
+        raise ValueError("fs_hz is required when band is given")
+    fs_hz = _positive(fs_hz, "fs_hz")
+    lo, hi = _check_band(band, fs_hz)
     if method == "fft":
-        return _band_rms_fft(a, fs, lo, hi)
+        return _band_rms_fft(a, fs_hz, lo, hi)
     if method == "butter":
-        return _band_rms_butter(a, fs, lo, hi, _positive_int(filter_order, "filter_order"))
+        return _band_rms_butter(a, fs_hz, lo, hi, _positive_int(filter_order, "filter_order"))
     raise ValueError(f"method must be 'fft' or 'butter', got {method!r}")
 
 
@@ -120,10 +120,10 @@ def _band_rms_butter(a: np.ndarray, fs: float, lo: float, hi: float, order: int)
     return float(np.sqrt(np.mean(y * y)))
 
 
-def rms_jnp(x, fs=None, band=None, *, axis: int = -1, remove_mean: bool = True):
+def rms_jnp(x, fs_hz=None, band=None, *, axis: int = -1, remove_mean: bool = True):
     """JAX RMS along ``axis`` (differentiable); optional FFT-mask band ``(lo, hi)`` Hz.
 
-    Same definition as :func:`rms` with ``method="fft"``; ``band`` and ``fs`` must be
+    Same definition as :func:`rms` with ``method="fft"``; ``band`` and ``fs_hz`` must be
     static Python numbers.
     """
     x = jnp.asarray(x)
@@ -131,18 +131,18 @@ def rms_jnp(x, fs=None, band=None, *, axis: int = -1, remove_mean: bool = True):
         x = x - jnp.mean(x, axis=axis, keepdims=True)
     if band is None:
         return jnp.sqrt(jnp.mean(x * x, axis=axis))
-    if fs is None:
-        raise ValueError("fs is required when band is given")
-    fs = _positive(fs, "fs")
-    lo, hi = _check_band(band, fs)
+    if fs_hz is None:
+        raise ValueError("fs_hz is required when band is given")
+    fs_hz = _positive(fs_hz, "fs_hz")
+    lo, hi = _check_band(band, fs_hz)
     n = x.shape[axis]
-    w = rfft_power_weights(n, fs, (lo, hi))
+    w = rfft_power_weights(n, fs_hz, (lo, hi))
     P = jnp.abs(jnp.fft.rfft(x, axis=axis)) ** 2
     P = jnp.moveaxis(P, axis, -1)
     return jnp.sqrt(jnp.sum(P * w, axis=-1)) / n
 
 
-def welch_psd(x, fs, nperseg: int = 8192, *, window: str = "hann",
+def welch_psd(x, fs_hz, nperseg: int = 8192, *, window: str = "hann",
               noverlap=None, detrend: str = "constant"):
     """One-sided Welch power spectral density (``scipy.signal.welch``).
 
@@ -151,9 +151,9 @@ def welch_psd(x, fs, nperseg: int = 8192, *, window: str = "hann",
     Electroacoust. 15(2), 70-73.
     """
     a = _as_1d(x, "x")
-    fs = _positive(fs, "fs")
+    fs_hz = _positive(fs_hz, "fs_hz")
     nperseg = min(_positive_int(nperseg, "nperseg", 2), a.size)
-    f, p = signal.welch(a, fs=fs, window=window, nperseg=nperseg,
+    f, p = signal.welch(a, fs=fs_hz, window=window, nperseg=nperseg,
                         noverlap=noverlap, detrend=detrend, scaling="density")
     return f, p
 
@@ -190,7 +190,7 @@ def decimate(x, q: int, *, axis: int = -1) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- angular resampling
-def tach_edges(tach, fs, threshold=None, hysteresis: float = 0.1) -> np.ndarray:
+def tach_edges(tach, fs_hz, threshold=None, hysteresis: float = 0.1) -> np.ndarray:
     """Rising-edge times (s) of a tachometer pulse train, sub-sample accurate.
 
     The threshold defaults to mid-level ``(min + max)/2``; an edge is counted when
@@ -200,7 +200,7 @@ def tach_edges(tach, fs, threshold=None, hysteresis: float = 0.1) -> np.ndarray:
     straddle the threshold.
     """
     v = _as_1d(tach, "tach")
-    fs = _positive(fs, "fs")
+    fs_hz = _positive(fs_hz, "fs_hz")
     if not 0.0 <= float(hysteresis) < 0.5:
         raise ValueError(f"hysteresis must be in [0, 0.5), got {hysteresis!r}")
     vmin, vmax = float(v.min()), float(v.max())
@@ -214,7 +214,7 @@ def tach_edges(tach, fs, threshold=None, hysteresis: float = 0.1) -> np.ndarray:
     state = np.where(defined[idx], v[idx] >= thr, False)
     up = np.flatnonzero(~state[:-1] & state[1:])          # v[up] < thr <= v[up+1]
     frac = (thr - v[up]) / (v[up + 1] - v[up])
-    return (up + frac) / fs
+    return (up + frac) / fs_hz
 
 
 class AngularSignal(NamedTuple):
@@ -227,34 +227,34 @@ class AngularSignal(NamedTuple):
     n_rev: int
 
 
-def angular_resample(x, fs, tach=None, speed_hz=None, *, pulses_per_rev: int = 10,
+def angular_resample(x, fs_hz, tach=None, speed_rps=None, *, pulses_per_rev: int = 10,
                      samples_per_rev: int = 1024, kind: str = "cubic",
                      antialias: bool = True, threshold=None) -> AngularSignal:
-    """Resample ``x`` (sampled at ``fs`` Hz) to uniform angle of the tach shaft.
+    """Resample ``x`` (sampled at ``fs_hz`` Hz) to uniform angle of the tach shaft.
 
     Give exactly one of ``tach`` (pulse-train voltage, same length as ``x``,
-    ``pulses_per_rev`` rising edges per revolution) or ``speed_hz`` (constant or
+    ``pulses_per_rev`` rising edges per revolution) or ``speed_rps`` (constant or
     per-sample shaft speed in rev/s).  With a tach, pulse k is assigned angle
     k/pulses_per_rev rev and the time-angle map between pulses is a cubic spline
     through the edge times (McFadden 1989; Randall 2011 s. 3.6.2).  The record is
-    cut to whole revolutions starting at the first pulse (t=0 for ``speed_hz``),
+    cut to whole revolutions starting at the first pulse (t=0 for ``speed_rps``),
     and ``x`` is evaluated at uniform angles by ``kind`` ("cubic" spline or
-    "linear") interpolation.  If the angular sample rate falls below ``fs``, a
+    "linear") interpolation.  If the angular sample rate falls below ``fs_hz``, a
     zero-phase 8th-order Butterworth low-pass at 0.4 x (lowest angular sample
     rate) is applied first (anti-aliasing).
     """
     a = _as_1d(x, "x")
-    fs = _positive(fs, "fs")
+    fs_hz = _positive(fs_hz, "fs_hz")
     spr = _positive_int(samples_per_rev, "samples_per_rev", 4)
     if kind not in ("cubic", "linear"):
         raise ValueError(f"kind must be 'cubic' or 'linear', got {kind!r}")
-    if (tach is None) == (speed_hz is None):
-        raise ValueError("give exactly one of tach or speed_hz")
+    if (tach is None) == (speed_rps is None):
+        raise ValueError("give exactly one of tach or speed_rps")
     if tach is not None:
-        t_nodes, ang_nodes = _angle_nodes_from_tach(tach, a.size, fs, pulses_per_rev, threshold)
+        t_nodes, ang_nodes = _angle_nodes_from_tach(tach, a.size, fs_hz, pulses_per_rev, threshold)
         t_of_angle = interpolate.CubicSpline(ang_nodes, t_nodes)
     else:
-        t_nodes, ang_nodes = _angle_nodes_from_speed(speed_hz, a.size, fs)
+        t_nodes, ang_nodes = _angle_nodes_from_speed(speed_rps, a.size, fs_hz)
         t_of_angle = lambda th: np.interp(th, ang_nodes, t_nodes)  # noqa: E731
     n_rev = int(np.floor(ang_nodes[-1] + 1e-9))
     if n_rev < 1:
@@ -262,10 +262,10 @@ def angular_resample(x, fs, tach=None, speed_hz=None, *, pulses_per_rev: int = 1
     theta = np.arange(n_rev * spr) / spr
     t_theta = t_of_angle(theta)
     min_speed = float(np.min(np.diff(ang_nodes) / np.diff(t_nodes)))
-    if antialias and spr * min_speed < fs:
+    if antialias and spr * min_speed < fs_hz:
         cut = 0.4 * spr * min_speed
-        a = signal.sosfiltfilt(signal.butter(8, cut, "lowpass", fs=fs, output="sos"), a)
-    t = np.arange(a.size) / fs
+        a = signal.sosfiltfilt(signal.butter(8, cut, "lowpass", fs=fs_hz, output="sos"), a)
+    t = np.arange(a.size) / fs_hz
     if kind == "cubic":
         xs = interpolate.CubicSpline(t, a, extrapolate=False)(t_theta)
     else:
@@ -288,15 +288,15 @@ def _angle_nodes_from_tach(tach, n: int, fs: float, ppr, threshold):
     return te, np.arange(te.size) / ppr
 
 
-def _angle_nodes_from_speed(speed_hz, n: int, fs: float):
+def _angle_nodes_from_speed(speed_rps, n: int, fs: float):
     """(sample times s, cumulative angle rev) by trapezoidal integration of speed."""
-    sp = np.asarray(speed_hz, dtype=np.float64)
+    sp = np.asarray(speed_rps, dtype=np.float64)
     if sp.ndim == 0:
         sp = np.full(n, float(sp))
     if sp.shape != (n,):
-        raise ValueError(f"speed_hz must be a scalar or have length {n}, got shape {sp.shape}")
+        raise ValueError(f"speed_rps must be a scalar or have length {n}, got shape {sp.shape}")
     if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
-        raise ValueError("speed_hz must be positive and finite")
+        raise ValueError("speed_rps must be positive and finite")
     t = np.arange(n) / fs
     ang = np.concatenate(([0.0], np.cumsum(0.5 * (sp[1:] + sp[:-1]) / fs)))
     return t, ang

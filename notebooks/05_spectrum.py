@@ -67,18 +67,18 @@ SPEED = 30.0                        # rps (the PHM09 record's nominal speed)
 spec = ProfileErrorSpec(grade=7)
 
 
-def output_order_spectrum(x, fs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
+def output_order_spectrum(x, fs, speed_rps=None, tach=None, ratio=1.0, spr=SPR):
     """Angular resampling to the input shaft, order spectrum in OUTPUT orders (Hann)."""
-    r = S.angular_resample(x, fs, tach=tach, speed_hz=speed_hz, samples_per_rev=spr)
+    r = S.angular_resample(x, fs, tach=tach, speed_rps=speed_rps, samples_per_rev=spr)
     o, a = S.order_spectrum(r.x, spr, normalise_to="output", ratio=ratio, window="hann")
     return o, a, r.n_rev
 
 
-def drawn_spectrum(x, fs, seg_revs, speed_hz=None, tach=None, ratio=1.0, spr=SPR):
+def drawn_spectrum(x, fs, seg_revs, speed_rps=None, tach=None, ratio=1.0, spr=SPR):
     """The spectrum drawn (output orders): a long record (>= 3 x seg_revs input revolutions)
     averaged over seg_revs-revolution segments (`averaged_order_spectrum`: peaks over a
     smooth floor, not a wall of noise bins), a short one as `output_order_spectrum`."""
-    r = S.angular_resample(x, fs, tach=tach, speed_hz=speed_hz, samples_per_rev=spr)
+    r = S.angular_resample(x, fs, tach=tach, speed_rps=speed_rps, samples_per_rev=spr)
     if r.n_rev < 3 * seg_revs:
         o, a = S.order_spectrum(r.x, spr, normalise_to="output", ratio=ratio, window="hann")
         return o, a, f"{r.n_rev} revolutions, Hann"
@@ -104,7 +104,7 @@ sim_k = Simulator(get_train("khk"), fs_hz=Q * FS, duration_s=DUR_K + PAD, settle
 rk = sim_k.simulate(SPEED, 15.0, spec=spec, seed=1)
 ratio_k = 40 / 20
 o_k, a_k, nrev_k = output_order_spectrum(band_limited(rk.channels["vertical"][0]), FS,
-                                         speed_hz=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
+                                         speed_rps=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
 mesh_k = [40, 80, 120]
 tg, amp = S.mesh_harmonic_amplitudes(o_k, a_k, 40, 3, sidebands=2, sideband_spacing=1.0,
                                      search_width=0.3)
@@ -119,7 +119,7 @@ assert amp[:, 2].max() > 2 * bg, "a mesh harmonic must stand out of the backgrou
 
 # drawn: the same spectrum, averaged over 4-input-revolution segments when the record is long (full mode)
 o_kd, a_kd, how_k = drawn_spectrum(band_limited(rk.channels["vertical"][0]), FS, 4,
-                                   speed_hz=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
+                                   speed_rps=band_limited(rk.channels["speed_in"][0]), ratio=ratio_k)
 fig, ax = plt.subplots(figsize=(11, 4), constrained_layout=True)
 plot_order_spectrum(o_kd, a_kd, mesh_k, sideband_spacing=(ratio_k, 1.0), ax=ax, n_sidebands=3,
                     order_range=(0, 130), db=True, label="simulated khk", color="m",
@@ -170,7 +170,7 @@ else:
     sim_p = {ch: band_limited(rp.channels[ch][0]) for ch in CH}
 spec_p = {}
 for ch in CH:         # the fitted model's mesh phase follows the nominal rotation: resample at the nominal speed
-    o_p, a_p, nrev_p = output_order_spectrum(sim_p[ch], FS, speed_hz=SPEED, ratio=5.0)
+    o_p, a_p, nrev_p = output_order_spectrum(sim_p[ch], FS, speed_rps=SPEED, ratio=5.0)
     spec_p[ch] = (o_p, a_p)
     a_p_mesh = S.mesh_harmonic_amplitudes(o_p, a_p, 40, 4, search_width=0.5)[1][:, 0]
     print(f"phm09 simulated {ch}: {nrev_p} input revolutions; amplitudes at output orders 40, 80, 120, 160: "
@@ -180,7 +180,7 @@ for ch in CH:         # the fitted model's mesh phase follows the nominal rotati
 # must sit at multiples of 40 output orders (tests/test_phm09_orders.py checks this too)
 sim_i = Simulator(get_train("phm09_helical"), fs_hz=Q * FS, duration_s=6 / SPEED + PAD, settle_s=0.1,
                   channels=("input",))
-r_i = S.angular_resample(band_limited(sim_i.simulate(SPEED, 3.5).channels["input"][0]), FS, speed_hz=SPEED,
+r_i = S.angular_resample(band_limited(sim_i.simulate(SPEED, 3.5).channels["input"][0]), FS, speed_rps=SPEED,
                          samples_per_rev=SPR)
 o_i, a_i = S.order_spectrum(r_i.x, SPR, normalise_to="output", ratio=5.0)   # rectangular: lines on bins
 m_i = (o_i > 1) & (o_i < 250)

@@ -134,8 +134,8 @@ eps = float(geo.summary()["total_contact_ratio"])
 start = SPEED * t[0] * z_p / z_g                       # gear revolutions since tooth 0 engaged (t = 0)
 tsa, ind = {}, {}
 for name, y in sig.items():
-    ind[name] = D.condition_indicators(y, FS, z_g, speed_hz=SPEED, shaft_ratio=z_p / z_g)
-    tsa[name] = rotate_revolution(D.time_synchronous_average(y, FS, speed_hz=SPEED, shaft_ratio=z_p / z_g,
+    ind[name] = D.condition_indicators(y, FS, z_g, speed_rps=SPEED, shaft_ratio=z_p / z_g)
+    tsa[name] = rotate_revolution(D.time_synchronous_average(y, FS, speed_rps=SPEED, shaft_ratio=z_p / z_g,
                                                              samples_per_rev=ind[name]["samples_per_rev"]), start)
 for name in faults:
     fig = plot_tsa_difference(tsa["healthy"], tsa[name], z_g, fault_tooth=0, contact_ratio=eps, wheel="gear",

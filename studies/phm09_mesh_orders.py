@@ -44,7 +44,7 @@ def simulated(fit: dict, speed: float, label: str, draws: int) -> dict:
         amps = []
         for d in range(y.shape[0]):
             x = S.decimate(y[d], Q)[TRIM:-TRIM]
-            ra = S.angular_resample(x, FS, speed_hz=speed, samples_per_rev=SPR)
+            ra = S.angular_resample(x, FS, speed_rps=speed, samples_per_rev=SPR)
             assert ra.n_rev == REVS
             o, a = S.order_spectrum(ra.x, SPR)
             amps.append([a[int(np.argmin(np.abs(o - k)))] for k in ORDERS.values()])

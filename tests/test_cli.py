@@ -266,7 +266,7 @@ def test_demo_fast(tmp_path, capsys, monkeypatch):
         with np.load(tmp_path / "out" / f"khk_signal_{label}.npz") as z:
             np.testing.assert_allclose(z["vertical"], x, rtol=REL, atol=REL * np.abs(x).max())
         _same_rms(cases[label]["rms_g"], r.rms())
-        ind = D.condition_indicators(x, 50_000.0, 40, speed_hz=40.0, shaft_ratio=0.5)
+        ind = D.condition_indicators(x, 50_000.0, 40, speed_rps=40.0, shaft_ratio=0.5)
         for name, v in ind.items():
             assert cases[label]["indicators"]["gear"][name] == pytest.approx(v, rel=REL), (label, name)
     # the spall on the gear raises the difference signal's kurtosis (FM4) and FM0

@@ -93,18 +93,18 @@ def test_tsa_from_speed_and_from_tach():
     t = np.arange(50_000) / fs
     x = np.cos(2 * np.pi * 17 * f * t) + 0.5 * np.cos(2 * np.pi * 17 * 1.37 * f * t)
     ref = np.cos(17 * theta(1024))
-    a = D.time_synchronous_average(x, fs, speed_hz=f, samples_per_rev=1024)
+    a = D.time_synchronous_average(x, fs, speed_rps=f, samples_per_rev=1024)
     assert np.abs(a - ref).max() < 2e-2
     tach = np.sin(2 * np.pi * f * t)                        # once-per-rev sensor, rising zero at angle 0
     b = D.time_synchronous_average(x, fs, tach=tach, pulses_per_rev=1, samples_per_rev=1024)
     assert np.abs(b - ref).max() < 2e-2
     # without the asynchronous tone the TSA is exact to interpolation error
-    c = D.time_synchronous_average(np.cos(2 * np.pi * 17 * f * t), fs, speed_hz=f, samples_per_rev=1024)
+    c = D.time_synchronous_average(np.cos(2 * np.pi * 17 * f * t), fs, speed_rps=f, samples_per_rev=1024)
     assert np.abs(c - ref).max() < 1e-3
     y = np.cos(2 * np.pi * 17 * f * t)                      # 38 x the output shaft's speed
-    g = D.time_synchronous_average(y, fs, speed_hz=f, samples_per_rev=1024, shaft_ratio=17 / 38)
+    g = D.time_synchronous_average(y, fs, speed_rps=f, samples_per_rev=1024, shaft_ratio=17 / 38)
     assert np.abs(g - np.cos(38 * theta(1024))).max() < 1e-3
-    ci = D.condition_indicators(x, fs, 17, speed_hz=f)
+    ci = D.condition_indicators(x, fs, 17, speed_rps=f)
     assert set(D.INDICATORS) <= set(ci) and ci["fm0"] == pytest.approx(2.0, rel=0.05)
 
 
@@ -154,8 +154,8 @@ def test_resample_constant_speed_jnp():
     (lambda: D.indicators_of_tsa(np.ones(64), 40), r"mesh_order = 40 is outside its valid range \[1, 31\]"),
     (lambda: D.indicators_of_tsa(np.ones(64), 0), r"mesh_order = 0 is outside its valid range"),
     (lambda: D.indicators_of_tsa(np.ones(64), 10, sidebands=6), r"sidebands = 6 is outside its valid range \[0, 5\]"),
-    (lambda: D.time_synchronous_average(np.ones(100), 1000.0), r"give speed_hz"),
-    (lambda: D.time_synchronous_average(np.ones(100), 1000.0, speed_hz=10.0, shaft_ratio=0.0),
+    (lambda: D.time_synchronous_average(np.ones(100), 1000.0), r"give speed_rps"),
+    (lambda: D.time_synchronous_average(np.ones(100), 1000.0, speed_rps=10.0, shaft_ratio=0.0),
      r"shaft_ratio = 0\.0 is outside its valid range"),
 ])
 def test_bad_input(call, match):
@@ -182,7 +182,7 @@ def test_cli_analyze_reports_indicators_per_draw(tmp_path, capsys):
     with np.load(npz) as z:
         x = z["vertical"][1]
         fs = float(json.loads(str(z["meta"]))["fs_hz"])
-    ref = D.condition_indicators(x, fs, 38, speed_hz=40.0, shaft_ratio=17 / 38)
+    ref = D.condition_indicators(x, fs, 38, speed_rps=40.0, shaft_ratio=17 / 38)
     got = v["indicators_per_draw"][1]["gear"]
     for k in D.INDICATORS:
         assert got[k] == pytest.approx(ref[k], rel=1e-9)
@@ -198,7 +198,7 @@ def test_default_angular_rate_keeps_the_band():
     fs, f = 50_000.0, 40.0
     t = np.arange(12_500) / fs
     x = np.cos(2 * np.pi * 15 * 17 * f * t)
-    ind = D.condition_indicators(x, fs, 38, speed_hz=f, shaft_ratio=17 / 38)
+    ind = D.condition_indicators(x, fs, 38, speed_rps=f, shaft_ratio=17 / 38)
     assert ind["samples_per_rev"] == 4096            # >= 50 000 / 17.9
     # the cubic-spline resampling of a tone at fs / 4.9 errs by ~0.3 % at its peaks (measured 0.33 %);
     # a 3.7 kHz anti-alias low-pass (the old 512 samples per revolution) would leave FM0 undefined / far off

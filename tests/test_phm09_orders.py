@@ -74,7 +74,7 @@ def ideal_spectra():
     out = {}
     for ch in ("input", "output"):
         x = S.decimate(r.channels[ch][0], Q)[TRIM:-TRIM]
-        ra = S.angular_resample(x, FS, speed_hz=speed, samples_per_rev=SPR)
+        ra = S.angular_resample(x, FS, speed_rps=speed, samples_per_rev=SPR)
         assert ra.n_rev == 6
         out[ch] = S.order_spectrum(ra.x, SPR, normalise_to="output", ratio=RATIO)
     return out

@@ -52,7 +52,7 @@ def _amp_at(orders, amps, k):
 def test_am_pm_sidebands_recovered_under_speed_ramp(source):
     _, theta, tach, speed = ramp_record()
     x = am_pm(theta)
-    kw = {"tach": tach} if source == "tach" else {"speed_hz": speed}
+    kw = {"tach": tach} if source == "tach" else {"speed_rps": speed}
     r = S.angular_resample(x, FS, samples_per_rev=256, **kw)
     assert r.n_rev == 89          # 90 rev recorded, cut to whole revs after 1st pulse
     assert r.x.size == r.n_rev * 256
@@ -67,7 +67,7 @@ def test_without_angular_resampling_the_ramp_smears_the_carrier():
     """Guard that the test above is sensitive: a constant-speed assumption fails."""
     _, theta, _, _ = ramp_record()
     x = am_pm(theta)
-    r = S.angular_resample(x, FS, speed_hz=22.5, samples_per_rev=256)
+    r = S.angular_resample(x, FS, speed_rps=22.5, samples_per_rev=256)
     o, a = S.order_spectrum(r.x, 256)
     assert _amp_at(o, a, 16) < 0.5 * EXPECTED[16]
 
@@ -212,11 +212,11 @@ def test_welch_psd_integrates_to_variance():
 def test_input_validation_names_parameter():
     x = np.zeros(100)
     with pytest.raises(ValueError, match="fs"):
-        S.angular_resample(x, -1.0, speed_hz=10.0)
-    with pytest.raises(ValueError, match="tach or speed_hz"):
+        S.angular_resample(x, -1.0, speed_rps=10.0)
+    with pytest.raises(ValueError, match="tach or speed_rps"):
         S.angular_resample(x, 100.0)
     with pytest.raises(ValueError, match="samples_per_rev"):
-        S.angular_resample(x, 100.0, speed_hz=10.0, samples_per_rev=2.5)
+        S.angular_resample(x, 100.0, speed_rps=10.0, samples_per_rev=2.5)
     with pytest.raises(ValueError, match="rising edges"):
         S.angular_resample(x, 100.0, tach=np.zeros(100))
     with pytest.raises(ValueError, match="x "):

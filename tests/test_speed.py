@@ -52,7 +52,7 @@ def test_runup_order_tracked_with_the_simulated_tach(runup):
     f_force, n_rev = _line_fraction(res.channels["mesh_force_0"][0], tach, 20)
     f_hann, _ = _line_fraction(res.channels["mesh_force_0"][0], tach, 20, "hann")
     f_vert, _ = _line_fraction(res.channels["vertical"][0], tach, 20)
-    a = angular_resample(res.channels["mesh_force_0"][0], RUNUP_FS, speed_hz=res.speed_rps, samples_per_rev=256)
+    a = angular_resample(res.channels["mesh_force_0"][0], RUNUP_FS, speed_rps=res.speed_rps, samples_per_rev=256)
     o, amp = order_spectrum(a.x, 256)
     f_const = float((amp[np.abs(o - 20) <= 0.5] ** 2).sum() / (amp[np.abs(o - 20) <= 5] ** 2).sum())
     print(f"\nrun-up 10->40 rps, khk, {n_rev} rev: mesh-order line fraction (+-0.5 of +-5 orders): mesh force "

@@ -51,15 +51,15 @@ from .parameters import zeta_per_mode
 __all__ = ["Basis", "Spectra", "build_basis", "power_weights", "line_bins", "basis_stats", "basis_stats_vjp"]
 
 
-def power_weights(n: int, fs: float, band: Optional[tuple] = None) -> np.ndarray:
+def power_weights(n: int, fs_hz: float, band: Optional[tuple] = None) -> np.ndarray:
     """Weights w / n^2 of |rfft(x)|^2 giving the mean-removed (band) power of x (n,)."""
-    return rfft_power_weights(n, fs, band, dc=0.0) / n ** 2
+    return rfft_power_weights(n, fs_hz, band, dc=0.0) / n ** 2
 
 
-def order_projections(speeds, orders, n: int, fs: float) -> np.ndarray:
+def order_projections(speeds, orders, n: int, fs_hz: float) -> np.ndarray:
     """(S, n, max(1, O)) Hann-windowed projections: sum_t x_t E_t is the amplitude of x
     at order K x speed (amplitude-normalised: 2 / sum(hann))."""
-    t = np.arange(n) / fs
+    t = np.arange(n) / fs_hz
     hann = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
     E = np.zeros((len(speeds), n, max(1, len(orders))), complex)
     for i, s in enumerate(speeds):

@@ -41,18 +41,18 @@ from .result import LEGACY_DAMPING_FRAME, CalibrationResult, load_fit
 __all__ = ["CalibratedModel", "calibrated_model", "predict_rms", "band_power", "noise_floor"]
 
 
-def band_power(y, fs: float, band: Optional[tuple] = None) -> np.ndarray:
+def band_power(y, fs_hz: float, band: Optional[tuple] = None) -> np.ndarray:
     """Mean-removed power of y (..., T) within band (Parseval, as the calibration's Gram)."""
     y = np.asarray(y)
     X = np.fft.rfft(y, axis=-1)
-    return np.sum(np.abs(X) ** 2 * power_weights(y.shape[-1], fs, band), axis=-1)
+    return np.sum(np.abs(X) ** 2 * power_weights(y.shape[-1], fs_hz, band), axis=-1)
 
 
-def noise_floor(y, rms: float, keys, fs: float, band: Optional[tuple] = None) -> np.ndarray:
+def noise_floor(y, rms: float, keys, fs_hz: float, band: Optional[tuple] = None) -> np.ndarray:
     """(D, T) white Gaussian noise in band, orthogonal to each draw of y (D, T), with band
     RMS exactly `rms` per draw (keys: (D,) typed keys)."""
     n = y.shape[-1]
-    inside = power_weights(n, fs, band) > 0
+    inside = power_weights(n, fs_hz, band) > 0
 
     def in_band(a):
         return np.fft.irfft(np.fft.rfft(a, axis=-1) * inside, n, axis=-1)

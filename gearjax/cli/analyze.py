@@ -52,7 +52,7 @@ def _indicators(x, fs: float, speed_rps: float, teeth) -> dict:
     for wheel, mo, ratio in (("pinion", z_p, 1.0), ("gear", z_g, z_p / z_g)):
         if len(x) / fs * speed_rps * ratio < 1.0:
             continue
-        ind = D.condition_indicators(x, fs, mo, speed_hz=speed_rps, shaft_ratio=ratio)
+        ind = D.condition_indicators(x, fs, mo, speed_rps=speed_rps, shaft_ratio=ratio)
         out[wheel] = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in ind.items()}
     return out
 
@@ -67,7 +67,7 @@ def _simulated(channels: dict, fs: float, speed_rps: float, mesh_orders, plot, t
         if first is None:
             first_x = np.asarray(x, dtype=np.float64)
         x = np.asarray(x, dtype=np.float64)
-        r = S.angular_resample(x, fs, speed_hz=speed_rps, samples_per_rev=512)
+        r = S.angular_resample(x, fs, speed_rps=speed_rps, samples_per_rev=512)
         o, a = S.order_spectrum(r.x, 512)
         amp = {f"amp_o{k}": float(a[int(np.argmin(np.abs(o - k)))]) for k in mesh_orders}
         out[name] = {"rms_g": S.rms(x), **amp}

@@ -83,10 +83,10 @@ def run_demo(preset: str = "khk", out: Path = Path("out"), duration_s: float = 0
     for label, sim in (("healthy", sim_h), ("faulty", sim_f)):
         r = sim.simulate(SPEED_RPS, LOAD_NM, spec=spec, seed=0, draws=1)
         x = r.channels[CHANNEL][0]
-        ind = D.condition_indicators(x, r.fs_hz, z_g, speed_hz=SPEED_RPS, shaft_ratio=ratio)
+        ind = D.condition_indicators(x, r.fs_hz, z_g, speed_rps=SPEED_RPS, shaft_ratio=ratio)
         spr = ind["samples_per_rev"]
         start = SPEED_RPS * r.t[0] * z_p / z_g     # gear revolutions since tooth 0 engaged (t = 0)
-        tsas[label] = rotate_revolution(D.time_synchronous_average(x, r.fs_hz, speed_hz=SPEED_RPS,
+        tsas[label] = rotate_revolution(D.time_synchronous_average(x, r.fs_hz, speed_rps=SPEED_RPS,
                                                                    samples_per_rev=spr, shaft_ratio=ratio), start)
         orders[label] = S.order_spectrum(tsas[label], spr)      # integer gear orders (the TSA's lines)
         n_rev = int(np.floor((len(x) - 1) / r.fs_hz * SPEED_RPS * ratio + 1e-9))

@@ -15,7 +15,7 @@ from .app import GeometryOverrides, JsonOpt, PresetOpt, StageOpt, app, echo_json
 
 __all__ = ["simulate"]
 
-_DEFAULTS = dict(grade=0, source="bgu", duration_s=0.2, fs=50_000.0, load_nm=10.0)
+_DEFAULTS = dict(grade=0, source="bgu", duration_s=0.2, fs_hz=50_000.0, load_nm=10.0)
 
 
 @app.command()
@@ -61,7 +61,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
                                                   help="Tolerance source: bgu | iso1328-2013 | iso1328-1995."),
              duration_s: Optional[float] = typer.Option(None, "--duration-s", help="Kept signal [s] (default 0.2)."),
              settle_s: Optional[float] = typer.Option(None, "--settle-s", help="Discarded transient [s]."),
-             fs: Optional[float] = typer.Option(None, "--fs", help="Output sampling rate [Hz] (default 50000)."),
+             fs_hz: Optional[float] = typer.Option(None, "--fs", help="Output sampling rate [Hz] (default 50000)."),
              oversample: int = typer.Option(1, "--oversample",
                                             help="Simulate on a grid q times finer and low-pass the accelerations "
                                                  "before sampling at --fs (anti-aliasing; needs --settle-s >= "
@@ -121,7 +121,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     _checks.choice("--method", method, tuple(METHODS))
     if params is not None:
         fixed = {"--method": None if method == "etdrk4" else method, "--grade": grade, "--source": source, "--duration-s": duration_s, "--settle-s": settle_s,
-                 "--fs": fs, "--zeta": zeta, "--contact-loss": contact_loss or None,
+                 "--fs": fs_hz, "--zeta": zeta, "--contact-loss": contact_loss or None,
                  "--oversample": None if oversample == 1 else oversample,
                  **{f"--{k.replace('_', '-')}": v for k, v in geometry.fields().items()}}
         given = [k for k, v in fixed.items() if v is not None]
@@ -158,7 +158,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
     from ..random import check_seed
 
     # every check before anything is built or allocated (no solver is imported until here)
-    fs_ = _checks.number("fs_hz", _DEFAULTS["fs"] if fs is None else fs, 0.0, 1e8, lo_open=True, unit="Hz")
+    fs_ = _checks.number("fs_hz", _DEFAULTS["fs_hz"] if fs_hz is None else fs_hz, 0.0, 1e8, lo_open=True, unit="Hz")
     dur = _checks.number("duration_s", _DEFAULTS["duration_s"] if duration_s is None else duration_s, 0.0, 1e5,
                          lo_open=True, unit="s")
     if deviations is not None and (grade is not None or source is not None or draws != 1):
@@ -207,7 +207,7 @@ def simulate(preset: str = PresetOpt, stage: int = StageOpt,
         from ..mesh.excitation import train_excitations
 
         excitations = train_excitations(train, dev, train.stages[stage].deviations, stage=stage)
-    sim = Simulator(train, fs_hz=_DEFAULTS["fs"] if fs is None else fs,
+    sim = Simulator(train, fs_hz=_DEFAULTS["fs_hz"] if fs_hz is None else fs_hz,
                     duration_s=_DEFAULTS["duration_s"] if duration_s is None else duration_s,
                     settle_s=settle_s, contact_loss=contact_loss, channels=names, tach_pulses_per_rev=tach_ppr,
                     oversample=oversample, load_centre=load_centre, method=method_named(method),

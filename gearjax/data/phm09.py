@@ -103,11 +103,11 @@ def _parse_columns(raw: bytes, name: str) -> np.ndarray:
     return d
 
 
-def measured_speed(tach, fs: float = FS_HZ, pulses_per_rev: int = PULSES_PER_REV) -> tuple[float, float]:
-    """Input-shaft speed (Hz) from the tach: (pulse count / duration between first and
+def measured_speed(tach, fs_hz: float = FS_HZ, pulses_per_rev: int = PULSES_PER_REV) -> tuple[float, float]:
+    """Input-shaft speed (rps) from the tach: (pulse count / duration between first and
     last rising edge, mean of the per-pulse instantaneous speeds).  Raises ValueError
     with fewer than two pulses."""
-    return _speeds_from_edges(tach_edges(tach, fs), pulses_per_rev)
+    return _speeds_from_edges(tach_edges(tach, fs_hz), pulses_per_rev)
 
 
 def _speeds_from_edges(te: np.ndarray, pulses_per_rev: int) -> tuple[float, float]:

@@ -153,7 +153,7 @@ def plot_psd(f_hz, psd, ax=None, *, mesh_hz=None, n_harmonics: int = 8, freq_ran
     return ax
 
 
-def plot_spectrogram(t, x, fs, ax=None, *, speed_rps=None, track_orders=(), nperseg: int = 1024,
+def plot_spectrogram(t, x, fs_hz, ax=None, *, speed_rps=None, track_orders=(), nperseg: int = 1024,
                      freq_max=None, dynamic_range_db: float = 70.0, title: str | None = None, units: str = "g"):
     """Spectrogram (Hann, 75 % overlap) in dB re 1 units^2/Hz over time [s] and frequency
     [kHz], for a run-up or coast-down; with ``speed_rps`` (the reference shaft's speed at
@@ -166,7 +166,7 @@ def plot_spectrogram(t, x, fs, ax=None, *, speed_rps=None, track_orders=(), nper
     if t.shape != x.shape or x.ndim != 1:
         raise ValueError("t and x must be 1-D arrays of equal length")
     nper = int(min(nperseg, x.size))
-    f, tt, sxx = sps.spectrogram(x - x.mean(), fs=fs, window="hann", nperseg=nper, noverlap=3 * nper // 4,
+    f, tt, sxx = sps.spectrogram(x - x.mean(), fs=fs_hz, window="hann", nperseg=nper, noverlap=3 * nper // 4,
                                  scaling="density")
     ax = _ax(ax)
     fmax = f[-1] if freq_max is None else min(float(freq_max), f[-1])
@@ -251,7 +251,7 @@ def plot_rms_vs_speed(table, ax=None, *, channel: str = "input",
     return ax
 
 
-def plot_signal(t, channels: dict, fs, title: str = "signal", *, mesh_orders=None, speed_rps=None,
+def plot_signal(t, channels: dict, fs_hz, title: str = "signal", *, mesh_orders=None, speed_rps=None,
                 units=None) -> Figure:
     """Time signals and their spectra, one row per channel: the signal, and its Welch PSD
     in dB/Hz with the mesh frequency and harmonics marked (or, when the speed varies by
@@ -287,17 +287,17 @@ def plot_signal(t, channels: dict, fs, title: str = "signal", *, mesh_orders=Non
             continue
         ax2 = fig.add_subplot(grid[i, 1])
         if sp is None or steady:
-            f, p = S.welch_psd(x, fs, nperseg=min(4096, x.size))
+            f, p = S.welch_psd(x, fs_hz, nperseg=min(4096, x.size))
             mhz = None if sp is None or not mesh else [m * float(np.mean(sp)) for m in mesh]
             plot_psd(f, p, ax=ax2, mesh_hz=mhz, title=f"{name}: Welch PSD", units=u)
         else:
-            plot_spectrogram(t, x, fs, ax=ax2, speed_rps=sp, track_orders=[k * mesh[0] for k in range(1, 9)]
-                             if mesh else (), freq_max=min(fs / 2, 8.5 * (mesh[0] if mesh else 0) * float(np.max(sp)))
+            plot_spectrogram(t, x, fs_hz, ax=ax2, speed_rps=sp, track_orders=[k * mesh[0] for k in range(1, 9)]
+                             if mesh else (), freq_max=min(fs_hz / 2, 8.5 * (mesh[0] if mesh else 0) * float(np.max(sp)))
                              if mesh else None, title=f"{name}: spectrogram (run-up)", units=u)
     if n_os:
         x = np.asarray(channels[first], np.float64)
-        spr = 1 << int(np.ceil(np.log2(max(8 * max(mesh), fs / float(np.mean(sp)), 256))))
-        r = S.angular_resample(x, fs, speed_hz=float(np.mean(sp)), samples_per_rev=spr, antialias=False)
+        spr = 1 << int(np.ceil(np.log2(max(8 * max(mesh), fs_hz / float(np.mean(sp)), 256))))
+        r = S.angular_resample(x, fs_hz, speed_rps=float(np.mean(sp)), samples_per_rev=spr, antialias=False)
         if r.n_rev >= 12:                          # a long record: mean over 4-revolution segments
             o, a = S.averaged_order_spectrum(r.x, spr, 4)
             how = f"mean of 4-revolution segments (Hann) over {r.n_rev} input-shaft revolutions"
@@ -312,7 +312,7 @@ def plot_signal(t, channels: dict, fs, title: str = "signal", *, mesh_orders=Non
     return fig
 
 
-def plot_signal_comparison(t, signals: dict, fs, *, mesh_hz=None, marks=None, mark_label: str = "",
+def plot_signal_comparison(t, signals: dict, fs_hz, *, mesh_hz=None, marks=None, mark_label: str = "",
                            title: str | None = None, units: str = "g") -> Figure:
     """One row per signal of `signals` ({label: x}, e.g. healthy and faulty) on one
     amplitude scale, then their Welch PSDs overlaid (dB/Hz, `plot_psd`, mesh frequency
@@ -338,10 +338,10 @@ def plot_signal_comparison(t, signals: dict, fs, *, mesh_hz=None, marks=None, ma
             ax.legend(loc="upper right", fontsize="x-small")
     axes[len(xs) - 1].set_xlabel("time (s)")
     for (name, x), col in zip(xs.items(), colors):
-        f, p = S.welch_psd(x, fs, nperseg=min(4096, x.size))
+        f, p = S.welch_psd(x, fs_hz, nperseg=min(4096, x.size))
         first = name == next(iter(xs))
-        plot_psd(f, p, ax=axes[-1], mesh_hz=mesh_hz if first else None, n_harmonics=int(fs / 2 / mesh_hz)
-                 if mesh_hz else 8, freq_range=(0.0, fs / 2), label=name, color=col, units=units,
+        plot_psd(f, p, ax=axes[-1], mesh_hz=mesh_hz if first else None, n_harmonics=int(fs_hz / 2 / mesh_hz)
+                 if mesh_hz else 8, freq_range=(0.0, fs_hz / 2), label=name, color=col, units=units,
                  title=f"Welch PSD (Hann, {min(4096, x.size)} points)")
     if title:
         fig.suptitle(title, fontsize=10)
