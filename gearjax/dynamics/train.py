@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Optional
 
 import numpy as np
 
 from .. import _checks
 
+from ..conventions import Conventions
 from ..mesh.deviations import DeviationConventions
 from ..mesh.geometry import GearPairConfig
 from ..mesh.stiffness import GMSOptions
@@ -93,14 +95,23 @@ class Stage:
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """A gear train: one stage (13 DOF) or two stages (25 DOF), plus the rig."""
+    """A gear train: one stage (13 DOF) or two stages (25 DOF), plus the rig.
+
+    conventions: the `gearjax.conventions.Conventions` it was built with (by
+    `gearjax.presets.get_train`, its lowered fields read back), None when built by hand.
+    A record only: the stages' and the rig's fields are what runs; it takes no part in
+    equality, hashing (a `Simulator`'s static field) or the repr, and a
+    `dataclasses.replace` of the stages or rig keeps it as it was."""
 
     stages: tuple
     rig: RigConfig = RigConfig()
+    conventions: Optional[Conventions] = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         if len(self.stages) not in (1, 2):
             raise ValueError(f"stages: {len(self.stages)} given, 1 or 2 supported")
+        if self.conventions is not None and not isinstance(self.conventions, Conventions):
+            raise ValueError(f"conventions must be a Conventions or None, got {type(self.conventions).__name__}")
 
     @property
     def wheel_names(self) -> tuple:

@@ -10,6 +10,7 @@ from typing import Optional, Union
 import jax
 
 from ... import _checks
+from ...conventions import Conventions
 from ..geometry import GearPair, GearPairConfig
 from ..tolerances import SOURCES, ProfileTolerances, iso_round, profile_tolerances
 
@@ -42,7 +43,8 @@ class DeviationConventions:
         "nominal" both are the same.
 
     `DeviationConventions()` is the physical default; `DeviationConventions.reference()`
-    the group's model's (the `bgu_spur_17_38` preset's, `gearjax.presets.deviation_conventions_for`).
+    the group's model's (the `bgu_spur_17_38` preset's, `gearjax.presets.deviation_conventions_for`);
+    both are the lowering of a `gearjax.conventions.Conventions` (`deviation_fields()`).
     """
 
     grid: str = "roll"
@@ -56,8 +58,9 @@ class DeviationConventions:
 
     @classmethod
     def reference(cls) -> "DeviationConventions":
-        """The group's spur model: rows uniform in radius, spline, nominal input angle."""
-        return cls(grid="radius", interpolation="spline", excitation_phase="nominal")
+        """The group's spur model: rows uniform in radius, spline, nominal input angle
+        (`gearjax.conventions.Conventions.reference().deviation_fields()`)."""
+        return cls(**Conventions.reference().deviation_fields())
 
     @property
     def analytic(self) -> bool:
