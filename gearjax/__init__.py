@@ -25,6 +25,7 @@ _API = {
     "SimResult": "dynamics.simulate", "Simulator": "dynamics.simulate",
     "ModalSolver": "dynamics.modal",
     **{n: "dynamics.methods" for n in ("AbstractMethod", "ETDRK4", "Modal", "AbstractSolver")},
+    "Conventions": "conventions",
     "RigConfig": "dynamics.train", "Stage": "dynamics.train", "TrainConfig": "dynamics.train",
     **{n: "mesh.deviations" for n in ("ProfileErrorSpec", "draw_profile_errors", "DeviationConventions",
                                       "ToothDeviations", "tooth_deviations", "load_deviations", "save_deviations")},
@@ -60,7 +61,7 @@ def __dir__():
 
 
 __all__ = ["GearPairConfig", "GearPair", "GMSOptions", "SmoothGMS", "PaperGMS", "gms_cycle", "mesh_stiffness",
-           "stiffness_table", "AbstractMethod", "ETDRK4", "Modal", "AbstractSolver", "PRESETS", "get_preset", "get_train", "gms_options_for", "ProfileErrorSpec",
+           "stiffness_table", "AbstractMethod", "ETDRK4", "Modal", "AbstractSolver", "Conventions", "PRESETS", "get_preset", "get_train", "gms_options_for", "ProfileErrorSpec",
            "draw_profile_errors", "RigConfig", "Stage", "TrainConfig", "Simulator", "SimResult", "draw_keys",
            "ModalSolver", "DeviationConventions", "ToothDeviations", "tooth_deviations", "load_deviations",
            "save_deviations", "MeshExcitation", "MissingTooth", "ToothBreakage", "FaceFault", "ToothDestruction",

@@ -39,7 +39,7 @@ from gearjax.mesh.excitation import paper_slices, table_for
 from gearjax.presets import get_preset
 from gearjax.mesh.stiffness import GMSOptions, PaperGMS, mesh_stiffness, n_slices_for, single_pair_stiffness
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

@@ -37,7 +37,7 @@ from gearjax.presets import get_preset
 from gearjax.mesh.tolerances import profile_tolerances
 from gearjax.plots.signals import plot_order_spectrum
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

@@ -40,7 +40,7 @@ from gearjax.dynamics.simulate import SimResult, Simulator
 from gearjax.presets import get_train, profile_errors_for
 from gearjax.random import draw_keys
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

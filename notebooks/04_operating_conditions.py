@@ -37,7 +37,7 @@ from gearjax.mesh.deviations import ProfileErrorSpec
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

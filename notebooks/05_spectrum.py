@@ -54,7 +54,7 @@ from gearjax.plots.signals import plot_order_spectrum
 from gearjax.dynamics.simulate import Simulator
 from gearjax.presets import get_train
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()
@@ -188,7 +188,7 @@ on_grid = float(np.sum(a_i[m_i & (np.abs(o_i - 40 * np.round(o_i / 40)) < 0.5)] 
 print(f"ideal gears, input channel: {100 * on_grid:.2f} % of the power (1-250 output orders) at multiples of 40")
 assert on_grid > 0.99, "ideal-gear lines must sit at the mesh orders (multiples of 40 output orders)"
 
-from gearjax._notebook import phm09_dir  # noqa: E402
+from gearjax.notebook import phm09_dir  # noqa: E402
 
 rec = None if phm09_dir() is None else phm09_dir() / "helical 1_30hz_High_1.zip"
 meas = {}

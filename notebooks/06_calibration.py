@@ -45,7 +45,7 @@ from gearjax.calibrate.scan import geometry_grid, scan_geometry
 from gearjax.data.phm09 import measured_table
 from gearjax.plots.signals import plot_rms_vs_speed
 
-from gearjax._notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
+from gearjax.notebook import FAST, save  # noqa: E402  (GEARJAX_FAST, GEARJAX_FIG_DIR)
 
 
 T0 = time.time()

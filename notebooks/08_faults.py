@@ -43,7 +43,7 @@ from gearjax.plots.gms import plot_gms_fault_zoom
 from gearjax.plots.signals import plot_signal_comparison
 from gearjax.presets import get_preset, get_train, gms_options_for
 
-from gearjax._notebook import FAST, save  # noqa: E402
+from gearjax.notebook import FAST, save  # noqa: E402
 
 T0 = time.time()
 PRESET = "bgu_spur_17_38"

@@ -151,7 +151,7 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
              preset: Optional[str] = typer.Option(None, "--preset", help="Preset giving the tooth counts "
                                                   "(default: the file's preset)."),
              speed_rps: Optional[float] = typer.Option(None, "--speed-rps", help="Input-shaft speed [rps] (overrides the file's)."),
-             fs: Optional[float] = typer.Option(None, "--fs", help="Sampling rate [Hz] (overrides the file's)."),
+             fs_hz: Optional[float] = typer.Option(None, "--fs", help="Sampling rate [Hz] (overrides the file's)."),
              json_out: bool = JsonOpt, geometry=None):
     """Classify records with a trained fault classifier: class, probabilities, fault or not."""
     from .. import _checks
@@ -160,14 +160,14 @@ def classify(files: List[Path] = typer.Argument(..., help="Records: .npz (simula
 
     if speed_rps is not None:
         _checks.number("--speed-rps", speed_rps, 0.0, 1e4, lo_open=True, unit="rps")
-    if fs is not None:
-        _checks.number("--fs", fs, 0.0, None, lo_open=True, unit="Hz")
+    if fs_hz is not None:
+        _checks.number("--fs", fs_hz, 0.0, None, lo_open=True, unit="Hz")
     clf = FaultClassifier.load(model)
     over = {k: v for k, v in geometry.fields().items() if k in ("teeth_pinion", "teeth_gear")}
     loaded = [(f, _records(f)) for f in files]          # every file read and checked before any work
     rows, teeth = [], {}                                # teeth: preset name -> (z_p, z_g)
     for f, (x, fs_f, sp, file_presets, valid) in loaded:
-        fs_r = fs if fs is not None else fs_f
+        fs_r = fs_hz if fs_hz is not None else fs_f
         for i in range(len(x)):
             name = preset or (file_presets[i] if file_presets is not None else None)
             if name is None and len(over) < 2:

@@ -272,23 +272,23 @@ class ETDRK4(diffrax.AbstractSolver):
         return terms.vf(t0, y0, args)
 
 
-def integrate(model: OdeModel, y0, t_start: float, fs: float, n_out: int, steps_per_sample: int,
+def integrate(model: OdeModel, y0, t_start: float, fs_hz: float, n_out: int, steps_per_sample: int,
               solver=None, adjoint: Optional[diffrax.AbstractAdjoint] = None,
               mats: Optional[ETDMatrices] = None, relative: bool = False):
-    """Solve from t = 0 and return the states (n_out, 2n) at t_start + k / fs.
+    """Solve from t = 0 and return the states (n_out, 2n) at t_start + k / fs_hz.
 
-    Fixed steps h = 1 / (fs * steps_per_sample) from 0 (t_start must be a whole number
+    Fixed steps h = 1 / (fs_hz * steps_per_sample) from 0 (t_start must be a whole number
     of output periods). `solver=None` uses ETDRK4 on the split system; any other
     diffrax solver integrates the full vector field on the same grid. Either carries the
     state about the rigid rotation, y - y_r(t) (`OdeModel.rigid_state`: its round-off
     then does not grow with the rotation angle); relative: return that state, else the
-    absolute one. y0 is absolute. Static arguments: t_start, fs, n_out, steps_per_sample
+    absolute one. y0 is absolute. Static arguments: t_start, fs_hz, n_out, steps_per_sample
     (Python numbers).
     """
-    n_lead = int(round(t_start * fs))
-    if abs(n_lead - t_start * fs) > 1e-6:
-        raise ValueError(f"t_start = {t_start} s must be a whole number of output periods 1/fs")
-    h = 1.0 / (fs * steps_per_sample)
+    n_lead = int(round(t_start * fs_hz))
+    if abs(n_lead - t_start * fs_hz) > 1e-6:
+        raise ValueError(f"t_start = {t_start} s must be a whole number of output periods 1/fs_hz")
+    h = 1.0 / (fs_hz * steps_per_sample)
     n_total = (n_lead + n_out - 1) * steps_per_sample
     grid = jnp.arange(n_total + 1) * h
     t_out = grid[n_lead * steps_per_sample::steps_per_sample]
@@ -296,7 +296,7 @@ def integrate(model: OdeModel, y0, t_start: float, fs: float, n_out: int, steps_
         mats = etd_matrices(model.system, h) if mats is None else mats
         if abs(mats.h / h - 1.0) > 1e-12:
             raise ValueError(f"mats were built for the step h = {mats.h:g} s, but this grid steps "
-                             f"h = {h:g} s (fs = {fs:g} Hz, {steps_per_sample} steps per sample)")
+                             f"h = {h:g} s (fs_hz = {fs_hz:g} Hz, {steps_per_sample} steps per sample)")
         solver = ETDRK4(mats=mats)
         term = diffrax.ODETerm(model.g_relative)
     else:

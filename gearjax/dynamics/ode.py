@@ -16,7 +16,7 @@ from ..mesh.excitation_base import PeriodicForce
 from .assembly import System
 from .speed import LoadProfile, SpeedProfile
 
-__all__ = ["PeriodicForce", "OdeModel", "static_equilibrium"]   # PeriodicForce: gearjax.mesh.excitation_base's
+__all__ = ["PeriodicForce", "OdeModel", "static_equilibrium", "static_deflection"]   # PeriodicForce: gearjax.mesh.excitation_base's
 
 
 class OdeModel(eqx.Module):
@@ -200,18 +200,31 @@ class OdeModel(eqx.Module):
         return jnp.concatenate([v, acc])
 
 
+def static_deflection(system: System, f_ext, k0, f0):
+    """The static solution at mesh phase 0 (paper Eq. 1 without the inertia and damping
+    terms): (K0 + sum_j k0_j S_j(0)) x = f_ext - sum_j f0_j (h0_j + zb_j h1_j), S_j the
+    mesh's structure matrix, zb_j its load centre. f_ext (n,) [N, N m]: the external
+    forces; k0 (J,) [N/m]: each mesh's stiffness at phase 0; f0 (J,) [N]: each mesh's
+    displacement force there (profile errors, faults, crowning offset). The one static
+    solution of every method (`static_equilibrium`, the modal method's per-draw data)."""
+    K = system.K0
+    f = f_ext
+    tau0 = jnp.asarray(0.0)
+    for j, m in enumerate(system.meshes):
+        K = K + k0[j] * m.structure(tau0)
+        zb, _ = m.load_centre(tau0)
+        f = f - f0[j] * (m.h0 + zb * m.h1)
+    return jnp.linalg.solve(K, f)
+
+
 def static_equilibrium(model: OdeModel, t0=0.0):
     """Loaded static deflection at t0, nominal speed: K(tau) x = F(t0) - C v0, with
-    v0 = 2 pi n_in(t0) r (a profile's speed and torque at t0)."""
+    v0 = 2 pi n_in(t0) r (a profile's speed and torque at t0); `static_deflection`."""
     s = model.system
-    v0 = 2 * jnp.pi * model.nominal_speed(jnp.asarray(t0, jnp.float64)) * s.speed_ratio
-    K = s.K0
-    f = model.external(t0) - s.C @ v0
-    for j, m in enumerate(s.meshes):
-        tau0 = jnp.asarray(0.0)
-        K = K + m.stiffness(tau0) * m.structure(tau0)
-        zb, _ = m.load_centre(tau0)
-        f = f - (model.excitation(j, model.excitation_phase(j, tau0, jnp.asarray(t0, jnp.float64)))
-                 + m.force_offset(tau0)) * (m.h0 + zb * m.h1)
-    x0 = jnp.linalg.solve(K, f)
-    return x0, v0
+    t0 = jnp.asarray(t0, jnp.float64)
+    v0 = 2 * jnp.pi * model.nominal_speed(t0) * s.speed_ratio
+    tau0 = jnp.asarray(0.0)
+    k0 = [m.stiffness(tau0) for m in s.meshes]
+    f0 = [model.excitation(j, model.excitation_phase(j, tau0, t0)) + m.force_offset(tau0)
+          for j, m in enumerate(s.meshes)]
+    return static_deflection(s, model.external(t0) - s.C @ v0, k0, f0), v0

@@ -19,6 +19,7 @@ from ... import _checks
 from ..antialias import decimate_centred
 from ..assembly import System, with_damping
 from ..methods import AbstractSolver, refuse
+from ..ode import OdeModel, static_deflection
 from ._diffrax import ModalETDRK4, ModalTerm
 from ._draws import (_combine, _Draws, _exc_force, _exc_mean, _MeshDraw, _tabulate, _with_fault_force,
                      excitation_has_jumps)
@@ -264,18 +265,16 @@ class ModalSolver(AbstractSolver):
         st = self.st
         B = speeds.shape[0]
         n = system.n
-        omega = 2.0 * jnp.pi * speeds
         r = system.speed_ratio
-        Fc = jnp.zeros((B, n)).at[:, system.brake_dof].add(-jnp.sign(r[system.brake_dof]) * loads)
-        if system.damping_frame == "absolute":
-            Fc = Fc - (system.C @ r)[None, :] * omega[:, None]
+        # the external forces about the rigid rotation (the brake; the drag in the "absolute"
+        # damping frame), as the ETDRK4 step has them: `OdeModel.external_relative`
+        Fc = jax.vmap(lambda s, l: OdeModel(system=system, speed_hz=s, load_nm=l, excitations=())
+                      .external_relative(0.0))(speeds, loads)
         Phi = system.modal_phi
         qs = (Fc @ Phi) / system.modal_omega[None, :] ** 2                 # (B, n) all modes
         us = qs @ Phi.T                                                    # (B, n)
         gms = tuple(gms) if gms is not None else (None,) * st.n_mesh
-        meshes, e_mean, ds_rows = [], [], []
-        K0 = jnp.broadcast_to(system.K0, (B, n, n))
-        rhs = Fc
+        meshes, e_mean, ds_rows, k0s, f0s = [], [], [], [], []
         for j, m in enumerate(system.meshes):
             e = excs[j]
             table, offset, k_mean = m.gms, None, m.k_mean
@@ -301,16 +300,15 @@ class ModalSolver(AbstractSolver):
             if offset is not None:
                 em = em + jnp.mean(offset, -1)
             e_mean.append(em)
-            # static equilibrium at t = 0 (as `ode.static_equilibrium`: tau0 = 0)
-            k0 = table.table[:, 0] if isinstance(table, BatchedGMS) else jnp.broadcast_to(table[0], (B,))
-            K0 = K0 + k0[:, None, None] * m.structure()[None]
+            # the static solution at t = 0 (`ode.static_deflection`: tau0 = 0), per draw
+            k0s.append(table.table[:, 0] if isinstance(table, BatchedGMS) else jnp.broadcast_to(table[0], (B,)))
             f0 = jnp.zeros(B)
             if e is not None:
                 f0 = f0 + _exc_force(e, jnp.zeros((1, B)))[0]
             if offset is not None:
                 f0 = f0 + offset[:, 0]
-            rhs = rhs - f0[:, None] * m.h0[None, :]
-        x0 = jnp.linalg.solve(K0, rhs[..., None])[..., 0]                  # (B, n)
+            f0s.append(f0)
+        x0 = jax.vmap(lambda f, k, g: static_deflection(system, f, k, g))(Fc, jnp.stack(k0s, -1), jnp.stack(f0s, -1))
         # the reference compression of the dk split: static response to the load and to the
         # mean profile-error force (with DIN 7 slope deviations the larger of the two); the
         # tilt rows keep all of theirs in the chain (their static share is negligible)

@@ -1,4 +1,4 @@
-"""The shared preamble of the tutorial notebooks (notebooks/*.py).
+"""The shared preamble of the tutorial notebooks (notebooks/*.py), public so that they import only public names.
 
 `GEARJAX_FAST=1` selects the small CI version of a notebook; `GEARJAX_FIG_DIR=<dir>`
 saves every figure there as PNG (used by `scripts/reproduce_paper.py`);
