@@ -29,7 +29,7 @@ import numpy as np
 from . import _checks
 from .features import feature_names, features
 
-__all__ = ["CLASSES", "FAULT_LABELS", "FaultClassifier", "training_set", "train", "record_features",
+__all__ = ["CLASSES", "FAULT_LABELS", "FaultClassifier", "training_set", "cache_key", "train", "record_features",
            "transform_features"]
 
 CLASSES = ("healthy", "missing", "breakage", "spall", "through", "destruction", "crack")
@@ -74,41 +74,82 @@ def _teeth(spec, lab: dict, i: int) -> tuple:
                  for k in ("teeth_pinion", "teeth_gear"))
 
 
+_ROWS = ("X", "y", "sample", "spec", "speed_rps", "load_nm", "teeth")
+
+
+def cache_key(spec, channel: str = "vertical", options: Optional[dict] = None) -> str:
+    """The name of a spec's feature table in a cache folder: a hash of what sets it (the
+    spec's JSON, the channel, the feature options and the feature names)."""
+    import hashlib
+
+    text = json.dumps({"spec": spec.to_json(), "channel": channel, "options": sorted((options or {}).items()),
+                       "names": list(_names(options))}, sort_keys=True)
+    return "features-" + hashlib.sha256(text.encode()).hexdigest()[:20] + ".npz"
+
+
 def training_set(specs: Sequence, batch_size: int = 16, channel: str = "vertical", options: Optional[dict] = None,
-                 log=None) -> dict:
+                 log=None, cache=None) -> dict:
     """Features and classes of every valid sample of each spec (a `DatasetSpec`):
     {"X": (n, n_features), "y": (n,) class index, "sample", "spec" (index), "speed_rps",
-    "load_nm", "teeth": (n, 2), "names"}. The spec's `channel` (default vertical) is used."""
-    from .datasets import DatasetSpec, stream
+    "load_nm", "teeth": (n, 2), "names"}. The spec's `channel` (default vertical) is used.
+    cache: a folder of feature tables (`cache_key`): a spec's table is read from it when
+    there, else computed and written (the features of a spec are deterministic: its draws
+    are keyed by the spec's seed)."""
+    from .datasets import DatasetSpec
 
-    rows = {k: [] for k in ("X", "y", "sample", "spec", "speed_rps", "load_nm", "teeth")}
+    parts = []
     for si, spec in enumerate(specs):
         if not isinstance(spec, DatasetSpec):
             raise TypeError(f"specs[{si}] must be a DatasetSpec, got {type(spec).__name__}")
-        if channel not in spec.channels:
-            raise ValueError(f"specs[{si}]: channel {channel!r} is not among the spec's channels {spec.channels}")
-        if spec.faults is None:
-            raise ValueError(f"specs[{si}] has no faults axis: every sample needs a class (add faults = [\"healthy\", ...])")
-        c = spec.channels.index(channel)
-        for batch in stream(spec, batch_size):
-            for i in range(len(batch["sample"])):
-                zp, zg = _teeth(spec, batch, i)
-                ft = str(batch["fault_type"][i])
-                if ft not in FAULT_LABELS:
-                    raise ValueError(f"specs[{si}]: fault type {ft!r} has no class (classes: {', '.join(CLASSES)})")
-                X = record_features(batch["signals"][i, c], spec.fs_hz, float(batch["speed_rps"][i]), zp, zg, options)
-                rows["X"].append(X[0])
-                rows["y"].append(CLASSES.index(FAULT_LABELS[ft]))
-                rows["sample"].append(int(batch["sample"][i]))
-                rows["spec"].append(si)
-                rows["speed_rps"].append(float(batch["speed_rps"][i]))
-                rows["load_nm"].append(float(batch["load_nm"][i]))
-                rows["teeth"].append((zp, zg))
+        path = None if cache is None else Path(cache) / cache_key(spec, channel, options)
+        if path is not None and path.is_file():
+            with np.load(path, allow_pickle=False) as z:
+                part = {k: np.asarray(z[k]) for k in _ROWS}
             if log is not None:
-                log(f"spec {si}: {len(rows['y'])} samples")
-    out = {k: np.asarray(v) for k, v in rows.items()}
+                log(f"spec {si}: {len(part['y'])} samples from {path}")
+        else:
+            part = _spec_rows(spec, batch_size, channel, options, log, si)
+            if path is not None:
+                from ._io import write_npz
+
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_npz(path, **part)
+        part["spec"] = np.full(len(part["y"]), si)
+        parts.append(part)
+    out = {k: np.concatenate([p[k] for p in parts]) for k in _ROWS}
     out["names"] = _names(options)
     return out
+
+
+def _spec_rows(spec, batch_size, channel, options, log, si) -> dict:
+    """The feature rows of one spec, streamed."""
+    from .datasets import stream
+
+    if channel not in spec.channels:
+        raise ValueError(f"specs[{si}]: channel {channel!r} is not among the spec's channels {spec.channels}")
+    if spec.faults is None:
+        raise ValueError(f"specs[{si}] has no faults axis: every sample needs a class (add faults = [\"healthy\", ...])")
+    c = spec.channels.index(channel)
+    rows = {k: [] for k in _ROWS}
+    for batch in stream(spec, batch_size):
+        for i in range(len(batch["sample"])):
+            zp, zg = _teeth(spec, batch, i)
+            ft = str(batch["fault_type"][i])
+            if ft not in FAULT_LABELS:
+                raise ValueError(f"specs[{si}]: fault type {ft!r} has no class (classes: {', '.join(CLASSES)})")
+            X = record_features(batch["signals"][i, c], spec.fs_hz, float(batch["speed_rps"][i]), zp, zg, options)
+            rows["X"].append(X[0])
+            rows["y"].append(CLASSES.index(FAULT_LABELS[ft]))
+            rows["sample"].append(int(batch["sample"][i]))
+            rows["spec"].append(si)
+            rows["speed_rps"].append(float(batch["speed_rps"][i]))
+            rows["load_nm"].append(float(batch["load_nm"][i]))
+            rows["teeth"].append((zp, zg))
+        if log is not None:
+            log(f"spec {si}: {len(rows['y'])} samples")
+    X = np.asarray(rows["X"], np.float64).reshape(len(rows["y"]), len(_names(options)))
+    return {**{k: np.asarray(v) for k, v in rows.items() if k != "X"}, "X": X,
+            "teeth": np.asarray(rows["teeth"], np.int64).reshape(-1, 2)}
 
 
 class FaultClassifier(eqx.Module):

@@ -63,6 +63,9 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
                      holdout: float = typer.Option(0.25, "--holdout", help="Share of the training draws held out [0, 0.9]."),
                      steps: int = typer.Option(3000, "--steps", help="Optimiser steps (full batch)."),
                      seed: int = typer.Option(0, "--seed", help="Seed of the hold-out split and the weights."),
+                     features_cache: Optional[Path] = typer.Option(
+                         None, "--features-cache", help="Folder of the specs' feature tables: read when there, else "
+                                                        "computed and written (classifier.cache_key)."),
                      json_out: bool = JsonOpt):
     """Train the fault classifier on streamed specs and report per-class accuracy on held-out draws and specs."""
     from .. import _checks
@@ -80,7 +83,8 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
     specs = _load_specs(spec, "--spec")
     test_specs = [(n, s) for (n, _), s in zip(tests, _load_specs([p for _, p in tests], "--test-spec"))]
     t0 = time.perf_counter()
-    data = training_set(specs, log=None if json_out else (lambda m: typer.echo(m, err=True)))
+    log = None if json_out else (lambda m: typer.echo(m, err=True))
+    data = training_set(specs, log=log, cache=features_cache)
     t_data = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     n = len(data["y"])
@@ -92,7 +96,7 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
               "train": _accuracy(model, data["X"][~held], data["y"][~held]),
               "held_out_draws": _accuracy(model, data["X"][held], data["y"][held])}
     for name, s in test_specs:
-        d = training_set([s])
+        d = training_set([s], log=log, cache=features_cache)
         report[f"held_out_{name}"] = _accuracy(model, d["X"], d["y"])
     model.save(out)
     report.update(model=str(out), model_bytes=out.stat().st_size, data_s=t_data, train_s=t_train,

@@ -91,7 +91,7 @@ def _prefixed(name: str, e: ValueError) -> ValueError:
     return ValueError(f"{name}{sep}{msg}")
 
 
-def _entry_from_string(i: int, v: str) -> FaultEntry:
+def _entry_from_string(i: int, v: str, method: str = "modal") -> FaultEntry:
     from ..mesh.faults import parse_fault
 
     if v.strip().lower() == HEALTHY:
@@ -102,17 +102,19 @@ def _entry_from_string(i: int, v: str) -> FaultEntry:
         raise ValueError(f"faults[{i}]: {e}") from None
     kind = v.strip().partition(":")[0].strip().lower()
     fixed = tuple((fl.name, getattr(f, fl.name)) for fl in dataclasses.fields(f) if getattr(f, fl.name) is not None)
-    _refuse_bgu_contact(f"faults[{i}]", fixed)
+    _refuse_bgu_contact(f"faults[{i}]", fixed, method)
     return FaultEntry(index=i, kind=kind, fixed=fixed, text=v.strip())
 
 
-def _refuse_bgu_contact(name: str, fixed) -> None:
+def _refuse_bgu_contact(name: str, fixed, method: str) -> None:
+    """The group's through-face convention where the spec's method refuses it (`methods.SUPPORT`)."""
     if dict(fixed).get("contact") == "bgu":
-        raise ValueError(f"{name}.contact = 'bgu' (the group's through-face convention) turns the mesh's line of "
-                         f"action, which the datasets' modal solver does not support; use 'kept' or 'lost'")
+        from ..dynamics.methods import refuse
+
+        refuse(method, "through_face_bgu", f"{name}.contact = 'bgu'")
 
 
-def _entry_from_table(i: int, v: dict) -> FaultEntry:
+def _entry_from_table(i: int, v: dict, method: str = "modal") -> FaultEntry:
     from ..mesh.faults import FAULT_TYPES
 
     name = f"faults[{i}]"
@@ -148,12 +150,12 @@ def _entry_from_table(i: int, v: dict) -> FaultEntry:
         raise ValueError(f"{name}.band_mm: required key is missing for a spall ([z0, z1] mm; or type = 'through')")
     if kind in ("spall", "face", "through") and len(keys & {"depth_coef", "depth_um"}) != 1:
         raise ValueError(f"{name}.depth_um: give exactly one of depth_coef (0, 1] or depth_um [um]")
-    _refuse_bgu_contact(name, fixed)
+    _refuse_bgu_contact(name, fixed, method)
     order = lambda kv: fields.index(kv[0])  # noqa: E731  (field order: equal specs compare equal)
     return FaultEntry(index=i, kind=kind, fixed=tuple(sorted(fixed, key=order)), random=tuple(sorted(random, key=order)))
 
 
-def parse_faults(value, presets, trains=None) -> tuple:
+def parse_faults(value, presets, trains=None, method: str = "modal") -> tuple:
     """The faults axis: a tuple of `FaultEntry`, each corner checked against the first
     stage of every preset (or of every (label, train) of `trains`: the spec's geometries)
     (ValueError naming faults[i] and the field)."""
@@ -170,9 +172,9 @@ def parse_faults(value, presets, trains=None) -> tuple:
     out = []
     for i, v in enumerate(value):
         if isinstance(v, str):
-            e = _entry_from_string(i, v)
+            e = _entry_from_string(i, v, method)
         elif isinstance(v, dict):
-            e = _entry_from_table(i, v)
+            e = _entry_from_table(i, v, method)
         else:
             raise ValueError(f"faults[{i}] must be \"healthy\", a fault spec string or a table, got {v!r}")
         out.append(e)

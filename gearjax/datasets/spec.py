@@ -479,7 +479,7 @@ def _optional_axes(s: DatasetSpec, presets, geo: dict) -> dict:
     from .fault_axis import parse_faults
 
     trains = [(_where(p, g), _train(p, g)) for p in presets for g in geometries(geo)]
-    v = {"faults": None if s.faults is None else parse_faults(s.faults, presets, trains)}
+    v = {"faults": None if s.faults is None else parse_faults(s.faults, presets, trains, geo["method"])}
     for k, (lo, hi, lo_open, unit) in EXTRA_AXES.items():
         x = getattr(s, k)
         if x is None:

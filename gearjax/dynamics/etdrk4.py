@@ -23,7 +23,7 @@ off finite differences with diffrax 0.7.2, is avoided).
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, ClassVar, Optional
+from typing import Callable, ClassVar, Optional
 
 import diffrax
 import equinox as eqx

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
 import typing
 from typing import Optional, Sequence
@@ -49,80 +48,16 @@ from .speed import LoadProfile, SpeedProfile, stack_profiles
 from .antialias import HALF_PERIODS, check_oversample, decimate_centred, fine_grid
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
 from .methods import ETDRK4, AbstractMethod, AbstractSolver, ETDRK4Solver, lead_axis, refuse
+from .channels import G_ACC, TACH_CHANNELS, TACH_VOLTS, channel_rows, tach_voltage  # noqa: F401  (re-exported)
+from .result import SimResult
 from .train import TrainConfig, check_zeta
 
 __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point", "check_request_memory",
            "solve_bytes", "G_ACC", "TACH_VOLTS", "tach_voltage"]
 
-G_ACC = 9.81   # m/s^2 per g, as the group's model
-TACH_VOLTS = 5.0   # high level of the simulated tachometer [V] (TTL-like optical tach)
-TACH_CHANNELS = ("tach", "tach_out")
-
 # Largest request a Simulator accepts: int32 indexing of the time grid, and a signal
 # buffer that a machine holds (per draw: channels x samples float64).
 MAX_SAMPLES = 2**31 - 1
-
-
-@dataclasses.dataclass(frozen=True)
-class SimResult:
-    """Signals of a simulation: t (T,) [s] and channels name -> (draws, T) arrays."""
-
-    t: np.ndarray
-    channels: dict
-    fs_hz: float
-    speed_rps: float
-    load_nm: float
-    meta: dict
-
-    def rms(self) -> dict:
-        """RMS (mean removed) per channel [channel unit], averaged over draws."""
-        return {k: float(np.mean(np.std(v, axis=-1))) for k, v in self.channels.items()}
-
-    def rms_per_draw(self) -> dict:
-        return {k: [float(v) for v in np.std(a, axis=-1)] for k, a in self.channels.items()}
-
-    def save(self, path) -> None:
-        """Write t, the channels (draws, T) and the metadata (JSON) to an .npz, atomically
-        (the format `gearjax analyze` reads)."""
-        from .._io import write_npz
-
-        meta = {"speed_rps": self.speed_rps, "load_nm": self.load_nm, "fs_hz": self.fs_hz, **self.meta}
-        write_npz(path, t=self.t, meta=json.dumps(meta, default=float), **self.channels)
-
-
-def channel_rows(train: TrainConfig, names: Sequence[str]) -> tuple[dict, tuple]:
-    """Rows (n,) mapping accelerations to each linear channel, and the special channels."""
-    dn = train.dof_names
-    n = len(dn)
-    wheels = train.wheel_names
-    first, last = train.input_wheel, train.output_wheel
-
-    def row(entries):
-        r = np.zeros(n)
-        for d, v in entries:
-            r[dn.index(d)] = v
-        return r
-
-    rows = {}
-    for d, ch in (("y", "vertical"), ("x", "horizontal"), ("z", "axial")):
-        rows[ch] = row([(f"{d}_{w}", 1.0 / G_ACC) for w in wheels])
-    for w in wheels:
-        for d in ("x", "y", "z"):
-            rows[f"{d}_{w}"] = row([(f"{d}_{w}", 1.0 / G_ACC)])
-    for d in dn:
-        rows[f"acc_{d}"] = row([(d, 1.0)])                 # SI: m/s^2 or rad/s^2
-    rows["input"] = rows[f"y_{first}"]
-    rows["output"] = rows[f"y_{last}"]
-    special = ({"speed_in", "speed_out", *TACH_CHANNELS} | {f"mesh_force_{j}" for j in range(len(train.stages))}
-               | {f"dte_{j}" for j in range(len(train.stages))})
-    if len(names) == 0:
-        raise ValueError("channels is empty; give at least one channel (e.g. 'vertical')")
-    for nm in names:
-        if nm not in rows and nm not in special:
-            raise ValueError(f"channels: unknown channel {nm!r}; valid: {', '.join(sorted(set(rows) | special))}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"channels has duplicates: {list(names)}")
-    return rows, tuple(special)
 
 
 def _check_adjoint(adjoint) -> None:
@@ -469,7 +404,8 @@ class Simulator(eqx.Module):
         profile shared by every draw, or a list of B profiles (`speed.stack_profiles`);
         excitations with leading axis B (or None). Runs this Simulator's method."""
         if self.modal is not None:
-            if isinstance(speed_rps, (SpeedProfile, list)) or isinstance(load_nm, (LoadProfile, list)):
+            if any(isinstance(v, cls) or (isinstance(v, (list, tuple)) and any(isinstance(x, cls) for x in v))
+                   for v, cls in ((speed_rps, SpeedProfile), (load_nm, LoadProfile))):
                 refuse(self.method.name, "speed_profile", "speed_rps / load_nm (profiles)")
             lead = {np.shape(v)[0] for v in jax.tree_util.tree_leaves((speed_rps, load_nm, excitations))
                     if np.ndim(v)}
@@ -594,22 +530,6 @@ def _run_jit(sim: Simulator, speed, load, excitations):
 @eqx.filter_jit
 def _run_batch_jit(sim: Simulator, speed, load, excitations, axes=(0, 0)):
     return jax.vmap(lambda s, l, e: sim(s, l, e), in_axes=(axes[0], axes[1], 0))(speed, load, excitations)
-
-
-def tach_voltage(rev, rate_rps, pulses_per_rev: int, fs_hz: float):
-    """A 0/5 V square tachometer (duty 50 %) of a shaft at rev(t) [rev] turning at
-    rate_rps(t) [rps], sampled at fs_hz: rising edges where pulses_per_rev * rev crosses
-    an integer, falling edges half a pulse later. Each transition is a linear ramp two
-    samples wide centred on the crossing (a sensor's finite rise time), so the linear
-    interpolation of `gearjax.signals.tach_edges` recovers the crossing instant to within
-    the angle's curvature over a sample (a hard step would quantise it to +-0.5 sample)."""
-    p = pulses_per_rev * rev
-    u = p - jnp.floor(p)                                   # pulse phase in [0, 1)
-    d_rise = jnp.where(u < 0.5, u, u - 1.0)                # pulse cycles from the nearest rising edge
-    w = 2.0 * pulses_per_rev * jnp.maximum(jnp.abs(rate_rps), 1e-12) / fs_hz   # cycles in two samples
-    rise = jnp.clip(d_rise / w + 0.5, 0.0, 1.0)
-    fall = jnp.clip(0.5 - (u - 0.5) / w, 0.0, 1.0)
-    return TACH_VOLTS * jnp.where(jnp.abs(d_rise) <= 0.25, rise, fall)
 
 
 def _finite(name: str, v, cls):

@@ -10,7 +10,6 @@ are exactly paper Eq. 2:
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Optional
 
 import numpy as np

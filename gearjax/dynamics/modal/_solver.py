@@ -264,7 +264,6 @@ class ModalSolver(AbstractSolver):
     def _draws(self, system: System, speeds, loads, excs, gms, exc_events):
         st = self.st
         B = speeds.shape[0]
-        n = system.n
         r = system.speed_ratio
         # the external forces about the rigid rotation (the brake; the drag in the "absolute"
         # damping frame), as the ETDRK4 step has them: `OdeModel.external_relative`
