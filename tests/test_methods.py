@@ -190,26 +190,31 @@ def test_info_methods_prints_the_table(capsys):
 
 
 def test_calibration_with_both_methods():
-    """The calibration's basis solved by each method (`CalibrationConfig.solution_method`):
-    the predicted RMS of every point within the modal method's documented 0.5 %, its order
-    amplitudes (orders 17, 34: the mesh lines) within 1 % (issue 14's criteria), on
-    tests/calib_problem.py's spur problem (its ETDRK4 basis program is the one the
-    calibration tests compile)."""
+    """The calibration's basis solved by each method (`CalibrationConfig.solution_method`),
+    on tests/calib_problem.py's spur problem (0.02 s after a 0.02 s settle, 20 kHz, phase
+    "nominal"): the modal method against ETDRK4 at 2.5 us. Measured (this code): the
+    predicted RMS of the six points within 0.05-0.27 % -> asserted 0.5 % (the modal method's
+    documented accuracy); ETDRK4 at its calibration default of 10 us is itself 2.6-3.1 % off
+    at 20 rps here (0.3-0.5 % at 30, 40 rps). The order amplitudes (orders 17, 34) at 40 rps:
+    0.07-0.25 % -> asserted 1 %; at 20 and 30 rps the 0.02 s record holds 6.8 and 10 periods
+    of order 17 and its lines move by 4-34 % between ETDRK4's steps and by 7-66 % between the
+    methods: the record's shortness, not the method (docs/performance.md), so not asserted."""
     import dataclasses
 
     import jax.numpy as jnp
-    from calib_problem import BASE, table
+    from calib_problem import BASE, SPEEDS, LOADS, table
 
     from gearjax.calibrate import CalibrationConfig, CalibrationProblem
 
     cfg = CalibrationConfig(**BASE, free=("damping", "error_scale", "gain"), method="profile")
     with pytest.raises(ValueError, match="max_step_us = 5 is an option of solution_method 'etdrk4'"):
         dataclasses.replace(cfg, solution_method="modal", max_step_us=5.0).check()
-    e = CalibrationProblem(table(), cfg)
+    e = CalibrationProblem(table(), dataclasses.replace(cfg, max_step_us=2.5))
     m = CalibrationProblem(table(), dataclasses.replace(cfg, solution_method="modal"))
     assert m.basis.sim.method.name == "modal" and e.basis.sim.method.name == "etdrk4"
     u = jnp.asarray(e.u0)
     (re, ae), (rm, am) = (p.objective.predictions(u, p.gram(u)) for p in (e, m))     # log RMS, log amplitudes
     d_rms, d_amp = np.expm1(np.asarray(rm - re)), np.expm1(np.asarray(am - ae))
     assert np.max(np.abs(d_rms)) < 0.005, d_rms
-    assert np.max(np.abs(d_amp)) < 0.01, d_amp
+    fast = np.asarray([s == max(SPEEDS) for s in SPEEDS for _ in LOADS])
+    assert np.max(np.abs(d_amp[fast])) < 0.01, d_amp
