@@ -117,3 +117,30 @@ def test_training_set_refuses_a_spec_without_faults():
 
     with pytest.raises(ValueError, match="no faults axis"):
         training_set([DatasetSpec.from_toml(TINY)])
+
+
+def test_feature_cache_reads_what_it_wrote_and_keys_on_the_spec(tmp_path, monkeypatch):
+    """`training_set(cache=DIR)`: the first call computes a spec's rows and writes them
+    under `cache_key(spec)`, the second reads them back (the computation patched to fail)
+    equal; another spec (here another seed) has another key."""
+    import gearjax.classifier as C
+    from gearjax.datasets import DatasetSpec
+
+    from tiny_spec import TINY
+
+    TINY_FAULTS = TINY.replace('seed = 3', 'seed = 3\nfaults = ["healthy", "missing:wheel=gear,tooth=0"]')
+    spec = DatasetSpec.from_toml(TINY_FAULTS)
+    n = len(feature_names())
+    rows = {"X": np.arange(3 * n, dtype=float).reshape(3, n), "y": np.array([0, 2, 2]), "sample": np.arange(3),
+            "spec": np.zeros(3, int), "speed_rps": np.array([10.0, 11.0, 12.0]), "load_nm": np.ones(3),
+            "teeth": np.array([[17, 38]] * 3)}
+    monkeypatch.setattr(C, "_spec_rows", lambda *a, **k: rows)
+    first = C.training_set([spec], cache=tmp_path)
+    assert (tmp_path / C.cache_key(spec)).is_file()
+    monkeypatch.setattr(C, "_spec_rows", lambda *a, **k: (_ for _ in ()).throw(AssertionError("recomputed")))
+    again = C.training_set([spec, spec], cache=tmp_path)
+    for k in rows:
+        np.testing.assert_array_equal(again[k][:3], first[k])
+    assert list(again["spec"]) == [0, 0, 0, 1, 1, 1]
+    other = DatasetSpec.from_toml(TINY_FAULTS.replace("seed = 3", "seed = 4"))
+    assert C.cache_key(other) != C.cache_key(spec)
