@@ -11,8 +11,8 @@ __all__ = ["periodic_interp", "rfft_power_weights", "wrap", "wrap_index", "wrap_
 def wrap(x, period):
     """x modulo period (float), in [0, period] (the ends within round-off), by
     x - period floor(x / period): XLA's float remainder is a scalar libm fmod per element
-    on CPU, this form vectorises (measured 1.7x faster on a table lookup of the modal
-    solver's sub-samples). Its derivative in x is 1, as the remainder's."""
+    on CPU, this form vectorises (docs/performance.md). Its derivative in x is 1, as the
+    remainder's."""
     return x - period * jnp.floor(x / period)
 
 

@@ -29,8 +29,7 @@ conj(X_b,f)), so that the band power of c through H is sum_ab c_a c_b sum_f |H_f
 has weight (`line_bins`: above 1e-12 of the largest; 3 bins per order and speed when the
 order's frequency times the record length is an integer, the Hann window's three bins;
 every bin otherwise), where the amplitudes are evaluated. PHM09 (6 orders at 3 speeds, 0.1 s
-at 40 kHz): 47 of 2001 bins (neighbouring lines share some); one inner fit (100 L-BFGS
-steps) 0.54 -> 0.086 s (`scripts/bench_calibration.py`, run on this commit and on f69b51b).
+at 40 kHz): 47 of 2001 bins (neighbouring lines share some); its timing: docs/calibration.md.
 """
 from __future__ import annotations
 

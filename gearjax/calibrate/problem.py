@@ -69,8 +69,8 @@ def common_pairs(problems: list) -> list:
     """`problems` with their basis excitations checking the largest number of tooth pairs
     per instant of any of them, stage by stage (`MeshExcitation.n_pairs`, static: it sets
     the compiled program's shapes). The extra pairs are outside contact at every instant
-    and add zeros, so the statistics are unchanged but for round-off (1.2e-8 of the largest
-    spectrum value for PHM09, 4 -> 5 pairs); one compiled program serves geometries of
+    and add zeros, so the statistics are unchanged but for round-off
+    (docs/calibration.md); one compiled program serves geometries of
     different contact ratios (as `common_template` for the squaring counts)."""
     stages = [q.basis.excitations for q in problems]
     n = [max((e[j].n_pairs for e in stages if e[j] is not None), default=0) for j in range(len(stages[0]))]

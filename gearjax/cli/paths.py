@@ -1,4 +1,4 @@
-"""The one check of every command's output paths, before any work (issue 40).
+"""The one check of every command's output paths, before any work.
 
 Every output is refused (ValueError, one line naming the option) when it is one of the
 command's inputs or another of its outputs (the same resolved path, or, where both exist,

@@ -84,7 +84,7 @@ def _read_bytes(path: Path) -> bytes:
 
 def _parse_columns(raw: bytes, name: str) -> np.ndarray:
     """(n, 3) float64 array from whitespace- or comma-separated text (numpy's C
-    parser: ~0.14 s for a 13 MB record)."""
+    parser)."""
     head = raw[:4096].split(b"\n", 1)[0]
     delim = "," if b"," in head else None        # None = any whitespace
     if not raw.strip():

@@ -17,8 +17,8 @@ is 2, Hochbruck & Ostermann 2005, which is what tests/test_dynamics.py measures 
 time-varying GMS), with the phi-functions from one augmented matrix exponential (Al-Mohy &
 Higham 2011, Thm. 2.1). The state is carried about the rigid rotation (`integrate`).
 Fixed steps aligned with the output sampling (`StepTo`) keep gradients exact (the
-`ConstantStepSize` + `SaveAt(ts)` combination, whose reverse-mode gradients were 1-2 %
-off finite differences with diffrax 0.7.2, is avoided).
+`ConstantStepSize` + `SaveAt(ts)` combination, whose reverse-mode gradients are not,
+is avoided: docs/performance.md).
 """
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def expm_static(A, squarings: int):
 
     Unlike a data-dependent squaring count, every operation is differentiable, so
     reverse-mode gradients through the propagators are exact (jax.scipy.linalg.expm's
-    were off by 0.4-2.6 % on these matrices)."""
+    are not on these matrices: docs/performance.md)."""
     b = _PADE13
     A = A / (2.0 ** squarings)
     n = A.shape[0]

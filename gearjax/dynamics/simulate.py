@@ -74,14 +74,14 @@ class Simulator(eqx.Module):
     train: `TrainConfig` (e.g. `gearjax.get_train("khk")`); fs_hz: output rate [Hz];
     duration_s: kept signal [s]; settle_s: discarded transient [s] (None: 7 time
     constants of the lowest mode, 0.05-1 s); max_step_us: largest internal step [us]
-    (default 10: halving it changes the RMS by ~0.1 %); contact_loss: clip the mesh force
+    (default 10; its accuracy: docs/performance.md); contact_loss: clip the mesh force
     at zero when the teeth separate; channels: output channel names (module doc);
     zeta: modal damping ratio overriding the rig's (scalar or per mode);
     phase: "state" (mesh phase from the pinion's rotation state, default) or "nominal"
     (from the rigid rotation: smooth in all parameters, for calibration gradients);
     excitation_table: None (exact per-pair excitation at every stage) or points per mesh
     of a table over the hunting period (faster in large CPU batches; smears the force
-    jumps at engagement: ~1.7 % on the spur RMS with 128); tach_pulses_per_rev: rising
+    jumps at engagement: docs/performance.md); tach_pulses_per_rev: rising
     edges per shaft revolution of the "tach" / "tach_out" channels; oversample: q >= 1,
     integrate on a grid q times finer and low-pass the acceleration channels before
     sampling them at fs_hz, as a measuring system does (`gearjax.dynamics.antialias`:
@@ -92,8 +92,8 @@ class Simulator(eqx.Module):
     any faulted slices at each phase: `gearjax.dynamics.assembly.assemble`; helical
     tilt/axial response; this solver only, not `ModalSolver`). adjoint: how diffrax
     differentiates the solve (default `diffrax.RecursiveCheckpointAdjoint()`: reverse mode,
-    `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`; measured,
-    its compile is not cheaper than reverse mode's). This solver only: `ModalSolver` stays in
+    `jax.grad`; `diffrax.ForwardMode()`: forward mode, `jax.jvp` / `jax.jacfwd`; its compile
+    cost: docs/performance.md). This solver only: `ModalSolver` stays in
     reverse mode.
 
     method: how it is solved, a value (`gearjax.dynamics.methods`): `ETDRK4(max_step_us,

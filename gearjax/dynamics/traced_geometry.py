@@ -1,6 +1,6 @@
 """A stage's geometry as traced parameters: the assembled system and the profile-error
-excitation as functions of module, helix angle, face width, pressure angle and tip relief
-(issue 17 item 1, geometry class), for exact gradients through the GMS, the assembly, the
+excitation as functions of module, helix angle, face width, pressure angle and tip relief,
+for exact gradients through the GMS, the assembly, the
 modes and the solver.
 
 `with_geometry(system, train, stage, **values)` replaces, in an assembled `System`, what

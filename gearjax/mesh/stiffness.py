@@ -441,7 +441,7 @@ def mesh_stiffness_cells(pair: GearPair, table: StiffnessTable, n_phase: int, n_
     A point sample of the GMS is a kinked function of the geometry wherever a contact
     boundary (a pair entering or leaving, a face end) crosses a sample phase, a spur
     pair's step even a jump; the cell mean moves continuously (C1) with the boundary, so
-    the table, and the solve through it, are smooth in the geometry (issue 17 item 1)."""
+    the table, and the solve through it, are smooth in the geometry."""
     r = _lag(pair)
     spur = r < 1e-12
     r_safe = jnp.where(spur, 1.0, r)

@@ -1,4 +1,4 @@
-"""A batched solver that does the least work per step (issue 14): modal coordinates,
+"""A batched solver that does the least work per step: modal coordinates,
 exact per-mode propagators, rank-R mesh coupling, the state-independent force integrated
 exactly for its sampled form, engagement jumps located inside the step, and the mesh
 phase following the state.
