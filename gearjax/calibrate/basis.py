@@ -257,7 +257,7 @@ def basis_stats(basis: Basis, damping) -> Spectra:
 
 # Up to this many damping groups `basis_stats_vjp` runs in forward mode, one JVP of the solves
 # per group (diffrax.ForwardMode); above it, one reverse-mode VJP, whose cost does not grow with
-# the groups. PHM09 (12 solves, one group; `scripts/bench_calibration.py`): the JVP 4.9 s
+# the groups. PHM09 (12 solves, one group; `benchmarks/bench_calibration.py`): the JVP 4.9 s
 # steady, compiled in 24 s, against the VJP's 9.4 s and 33 s (two JVPs would cost as much).
 # Each way is checked against finite differences: one group in tests/test_calibrate.py, two in
 # tests/test_calibrate_geometry.py.
