@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .axes import RandomAxis, parse_axis
+from .axes import parse_axis
 
 __all__ = ["FaultEntry", "parse_faults", "fault_labels", "FAULT_LABELS", "HEALTHY", "gms_tables", "N_PHASE"]
 
