@@ -74,7 +74,7 @@ def _teeth(spec, lab: dict, i: int) -> tuple:
                  for k in ("teeth_pinion", "teeth_gear"))
 
 
-_ROWS = ("X", "y", "sample", "spec", "speed_rps", "load_nm", "teeth")
+_ROWS = ("X", "y", "sample", "speed_rps", "load_nm", "teeth")     # a spec's rows (training_set adds "spec")
 
 
 def cache_key(spec, channel: str = "vertical", options: Optional[dict] = None) -> str:
@@ -116,7 +116,7 @@ def training_set(specs: Sequence, batch_size: int = 16, channel: str = "vertical
                 write_npz(path, **part)
         part["spec"] = np.full(len(part["y"]), si)
         parts.append(part)
-    out = {k: np.concatenate([p[k] for p in parts]) for k in _ROWS}
+    out = {k: np.concatenate([p[k] for p in parts]) for k in _ROWS + ("spec",)}
     out["names"] = _names(options)
     return out
 
@@ -141,7 +141,6 @@ def _spec_rows(spec, batch_size, channel, options, log, si) -> dict:
             rows["X"].append(X[0])
             rows["y"].append(CLASSES.index(FAULT_LABELS[ft]))
             rows["sample"].append(int(batch["sample"][i]))
-            rows["spec"].append(si)
             rows["speed_rps"].append(float(batch["speed_rps"][i]))
             rows["load_nm"].append(float(batch["load_nm"][i]))
             rows["teeth"].append((zp, zg))

@@ -30,7 +30,7 @@ from typing import Mapping, Optional, Union
 
 from . import _checks
 
-__all__ = ["Conventions", "CONVENTION_CHOICES"]
+__all__ = ["Conventions", "CONVENTION_CHOICES", "LOWERING"]
 
 #: the valid values of every field (None: the GMS method's own sampling)
 CONVENTION_CHOICES = {
@@ -46,6 +46,17 @@ CONVENTION_CHOICES = {
     "tolerance_source": ("bgu", "iso1328-2013", "iso1328-1995"),
     "through_face_contact": ("lost", "kept", "bgu"),
     "breakage_model": ("slices", "beam"),
+}
+
+#: per object the conventions lower to: its field -> the `Conventions` field it comes from
+#: (the fault fields lower per fault kind: `Conventions.fault_fields`)
+LOWERING = {
+    "geometry": {"tip_relief_convention": "tip_relief_convention", "inertia_formula": "inertia_formula"},
+    "gms": {"path": "gms_path", "load_angle": "load_angle", "sampling": "gms_sampling"},
+    "rig": {"damping_frame": "damping_frame"},
+    "deviations": {"grid": "deviation_grid", "interpolation": "deviation_interpolation",
+                   "excitation_phase": "excitation_phase"},
+    "profile_errors": {"source": "tolerance_source"},
 }
 
 
@@ -203,26 +214,29 @@ class Conventions:
         return {f: getattr(self, f) for f in CONVENTION_CHOICES}
 
     # ------------------------------------------------------------------ lowering
+    def _lowered(self, obj: str) -> dict:
+        """The fields of one lowered object (`LOWERING`)."""
+        return {k: getattr(self, f) for k, f in LOWERING[obj].items()}
+
     def geometry_fields(self) -> dict:
         """`GearPairConfig` fields."""
-        return {"tip_relief_convention": self.tip_relief_convention, "inertia_formula": self.inertia_formula}
+        return self._lowered("geometry")
 
     def gms_fields(self) -> dict:
         """`GMSOptions` fields."""
-        return {"path": self.gms_path, "load_angle": self.load_angle, "sampling": self.gms_sampling}
+        return self._lowered("gms")
 
     def rig_fields(self) -> dict:
         """`RigConfig` fields."""
-        return {"damping_frame": self.damping_frame}
+        return self._lowered("rig")
 
     def deviation_fields(self) -> dict:
         """`DeviationConventions` fields."""
-        return {"grid": self.deviation_grid, "interpolation": self.deviation_interpolation,
-                "excitation_phase": self.excitation_phase}
+        return self._lowered("deviations")
 
     def profile_error_fields(self) -> dict:
         """`ProfileErrorSpec` fields (its `conventions` are `deviation_fields()`'s object)."""
-        return {"source": self.tolerance_source}
+        return self._lowered("profile_errors")
 
     def fault_fields(self, kind: str) -> dict:
         """Fields of a fault spec of kind "through" (a through-face `FaceFault`, band_mm

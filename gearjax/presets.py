@@ -38,7 +38,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Optional
 
-from .conventions import Conventions
+from .conventions import LOWERING, Conventions
 from .mesh.deviations import DeviationConventions, ProfileErrorSpec
 from .mesh.geometry import GearPairConfig
 from .mesh.stiffness import GMSOptions, gms_method
@@ -182,25 +182,16 @@ def get_train(name: str, rig=None, stage: int = 0, gms: Optional[GMSOptions] = N
 
 def _recorded(conv: Conventions, stages: tuple, rig) -> Optional[Conventions]:
     """The conventions a train was built with, its lowered fields read back (explicit
-    geometry overrides, gms or rig included); None when the stages' differ."""
+    geometry overrides, gms or rig included; `LOWERING`); None when the stages' differ."""
     fields = {}
-    for name, attr in (("tip_relief_convention", "tip_relief_convention"), ("inertia_formula", "inertia_formula")):
-        values = {getattr(s.geometry, attr) for s in stages}
-        if len(values) != 1:
-            return None
-        fields[name] = values.pop()
-    for name, attr in (("gms_path", "path"), ("load_angle", "load_angle"), ("gms_sampling", "sampling")):
-        values = {getattr(s.gms, attr) for s in stages}
-        if len(values) != 1:
-            return None
-        fields[name] = values.pop()
-    for name, attr in (("deviation_grid", "grid"), ("deviation_interpolation", "interpolation"),
-                       ("excitation_phase", "excitation_phase")):
-        values = {getattr(s.deviations, attr) for s in stages}
-        if len(values) != 1:
-            return None
-        fields[name] = values.pop()
-    fields["damping_frame"] = rig.damping_frame
+    for obj, of in (("geometry", lambda s: s.geometry), ("gms", lambda s: s.gms),
+                    ("deviations", lambda s: s.deviations)):
+        for attr, name in LOWERING[obj].items():
+            values = {getattr(of(s), attr) for s in stages}
+            if len(values) != 1:
+                return None
+            fields[name] = values.pop()
+    fields.update({name: getattr(rig, attr) for attr, name in LOWERING["rig"].items()})
     return conv.replace(**fields)
 
 

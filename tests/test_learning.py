@@ -132,7 +132,7 @@ def test_feature_cache_reads_what_it_wrote_and_keys_on_the_spec(tmp_path, monkey
     spec = DatasetSpec.from_toml(TINY_FAULTS)
     n = len(feature_names())
     rows = {"X": np.arange(3 * n, dtype=float).reshape(3, n), "y": np.array([0, 2, 2]), "sample": np.arange(3),
-            "spec": np.zeros(3, int), "speed_rps": np.array([10.0, 11.0, 12.0]), "load_nm": np.ones(3),
+            "speed_rps": np.array([10.0, 11.0, 12.0]), "load_nm": np.ones(3),
             "teeth": np.array([[17, 38]] * 3)}
     monkeypatch.setattr(C, "_spec_rows", lambda *a, **k: rows)
     first = C.training_set([spec], cache=tmp_path)

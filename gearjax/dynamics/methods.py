@@ -27,9 +27,10 @@ import jax
 import jax.numpy as jnp
 
 from .. import _checks
+from .assembly import with_damping
 
 __all__ = ["AbstractMethod", "ETDRK4", "Modal", "AbstractSolver", "ETDRK4Solver", "SUPPORT", "FEATURES",
-           "METHODS", "method_named", "support_table", "refuse", "lead_axis"]
+           "METHODS", "method_named", "support_table", "refuse", "lead_axis", "check_adjoint"]
 
 #: the features of the support table, in its order: name -> what it is
 FEATURES = {
@@ -87,6 +88,13 @@ def refuse(method: str, feature: str, what: str) -> None:
                          f"{', '.join(m for m in METHODS if not SUPPORT[m].get(feature)) or 'none'}")
 
 
+def check_adjoint(adjoint) -> None:
+    """None or a diffrax adjoint, else a ValueError naming the parameter."""
+    if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
+        raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
+                         f"{type(adjoint).__name__}")
+
+
 class AbstractMethod(eqx.Module):
     """How a `Simulator`'s problem is solved: a value with its options, validated in its
     constructor; `bind(sim)` gives its `AbstractSolver` of that problem."""
@@ -116,8 +124,7 @@ class ETDRK4(AbstractMethod):
 
     def __check_init__(self):
         _checks.number("max_step_us", self.max_step_us, 0.01, 1000.0, unit="us")
-        if self.adjoint is not None and not isinstance(self.adjoint, diffrax.AbstractAdjoint):
-            raise ValueError(f"adjoint must be a diffrax.AbstractAdjoint or None, got {type(self.adjoint).__name__}")
+        check_adjoint(self.adjoint)
 
     def bind(self, sim) -> "ETDRK4Solver":
         return ETDRK4Solver(sim=sim)
@@ -193,14 +200,19 @@ class AbstractSolver(eqx.Module):
         """The batched excitations as this solver looks them up."""
 
     def with_damping(self, zeta, rig) -> "AbstractSolver":
-        from .assembly import with_damping
-
+        """`with_system` for modal damping zeta (rig: the train's), traceable."""
         return self.with_system(with_damping(self.system, rig, zeta))
 
 
 def lead_axis(tree):
     """A pytree (or None) with a leading batch axis of one added to every leaf."""
     return jax.tree_util.tree_map(lambda v: jnp.asarray(v)[None], tree)
+
+
+def _refuse_tables(gms) -> None:
+    """ETDRK4 takes each draw's GMS from its system: per-draw tables are refused by name."""
+    if gms is not None and any(g is not None for g in gms):
+        refuse("etdrk4", "random_fault_sizes", "gms (per-draw GMS tables)")
 
 
 @typing.final
@@ -218,14 +230,12 @@ class ETDRK4Solver(AbstractSolver):
         return self.sim.system
 
     def __call__(self, speed_rps, load_nm, excitations=None, gms=None, exc_events=None):
-        if gms is not None and any(g is not None for g in gms):
-            refuse("etdrk4", "random_fault_sizes", "gms (per-draw GMS tables)")
+        _refuse_tables(gms)
         sim = self.sim
         return jax.vmap(lambda s, l, e: sim(s, l, e))(speed_rps, load_nm, excitations)
 
     def run_batch(self, speed_rps, load_nm, excitations=None, gms=None):
-        if gms is not None and any(g is not None for g in gms):
-            refuse("etdrk4", "random_fault_sizes", "gms (per-draw GMS tables)")
+        _refuse_tables(gms)
         return self.sim.run_batch(speed_rps, load_nm, excitations)
 
     def with_system(self, system) -> "ETDRK4Solver":

@@ -47,7 +47,7 @@ from .ode import OdeModel, static_equilibrium
 from .speed import LoadProfile, SpeedProfile, stack_profiles
 from .antialias import HALF_PERIODS, check_oversample, decimate_centred, fine_grid
 from .limits import check_operating_point, check_request_memory, default_channels, solve_bytes  # noqa: F401
-from .methods import ETDRK4, AbstractMethod, AbstractSolver, ETDRK4Solver, lead_axis, refuse
+from .methods import ETDRK4, AbstractMethod, AbstractSolver, ETDRK4Solver, check_adjoint, lead_axis, refuse
 from .channels import G_ACC, TACH_CHANNELS, TACH_VOLTS, channel_rows, tach_voltage  # noqa: F401  (re-exported)
 from .result import SimResult
 from .train import TrainConfig, check_zeta
@@ -58,13 +58,6 @@ __all__ = ["Simulator", "SimResult", "default_channels", "check_operating_point"
 # Largest request a Simulator accepts: int32 indexing of the time grid, and a signal
 # buffer that a machine holds (per draw: channels x samples float64).
 MAX_SAMPLES = 2**31 - 1
-
-
-def _check_adjoint(adjoint) -> None:
-    """None or a diffrax adjoint, else a ValueError naming the parameter."""
-    if adjoint is not None and not isinstance(adjoint, diffrax.AbstractAdjoint):
-        raise ValueError(f"adjoint must be a diffrax adjoint (e.g. diffrax.ForwardMode()), got "
-                         f"{type(adjoint).__name__}")
 
 
 @typing.final
@@ -125,7 +118,6 @@ class Simulator(eqx.Module):
     oversample: int = eqx.field(static=True, default=1)
     n_lead_fine: int = eqx.field(static=True, default=0)    # the integration grid (fs_hz * oversample)
     n_out_fine: int = eqx.field(static=True, default=0)
-    adjoint: Optional[diffrax.AbstractAdjoint] = eqx.field(static=True, default=None)
     method: AbstractMethod = eqx.field(static=True, default=ETDRK4())
     modal: Optional[AbstractSolver] = None  # the bound solver of a method other than ETDRK4
 
@@ -151,7 +143,7 @@ class Simulator(eqx.Module):
             _checks.integer("excitation_table", excitation_table, 8, 100_000)
         if zeta is not None:
             check_zeta(zeta)
-        _check_adjoint(adjoint)
+        check_adjoint(adjoint)
         if method is None:
             method = ETDRK4(max_step_us=step_us, adjoint=adjoint)
         elif not isinstance(method, AbstractMethod):
@@ -163,7 +155,7 @@ class Simulator(eqx.Module):
             raise ValueError(f"max_step_us / adjoint are ETDRK4's options: give them in method = ETDRK4(...), "
                              f"not beside method = {type(method).__name__}(...)")
         if isinstance(method, ETDRK4):
-            step_us, adjoint = method.max_step_us, method.adjoint
+            step_us = method.max_step_us
         self._refuse_unsupported(method, train, contact_loss, load_centre, faults, channels)
         n_out = int(round(dur * fs))
         if n_out < 2:
@@ -208,7 +200,6 @@ class Simulator(eqx.Module):
         self.tach_pulses_per_rev = ppr
         self.oversample = q
         self.n_lead_fine, self.n_out_fine = fine_grid(n_lead, n_out, q)
-        self.adjoint = adjoint
         self.method = method
         self.modal = None if isinstance(method, ETDRK4) else method.bind(self)
 
@@ -231,6 +222,11 @@ class Simulator(eqx.Module):
                 refuse(name, "tach_channels", f"channels: {nm!r}")
             if nm in ("speed_in", "speed_out") or nm.startswith(("mesh_force_", "dte_")):
                 refuse(name, "speed_channels", f"channels: {nm!r}")
+
+    @property
+    def adjoint(self) -> Optional[diffrax.AbstractAdjoint]:
+        """How diffrax differentiates ETDRK4's solve (None: reverse mode; None under another method)."""
+        return self.method.adjoint if isinstance(self.method, ETDRK4) else None
 
     @property
     def solver(self) -> AbstractSolver:
@@ -280,15 +276,21 @@ class Simulator(eqx.Module):
     def with_adjoint(self, adjoint: Optional[diffrax.AbstractAdjoint]) -> "Simulator":
         """The same simulator differentiated by another diffrax adjoint (None: the default,
         reverse mode), e.g. `diffrax.ForwardMode()` for `jax.jvp`."""
-        _check_adjoint(adjoint)
+        check_adjoint(adjoint)
         if adjoint is not None:
             refuse(self.method.name, "forward_mode" if isinstance(adjoint, diffrax.ForwardMode) else "reverse_mode",
                    f"adjoint = {type(adjoint).__name__}()")
         self._etdrk4_only("with_adjoint")
         new = copy.copy(self)
-        object.__setattr__(new, "adjoint", adjoint)
         object.__setattr__(new, "method", ETDRK4(max_step_us=self.method.max_step_us, adjoint=adjoint))
         return new
+
+    def _refuse_profiles(self, speed_rps, load_nm) -> None:
+        """Speed or load profiles (one, or a list of them) under a method that does not take
+        them, refused by name (`methods.SUPPORT`; a no-op under ETDRK4)."""
+        for v, cls, name in ((speed_rps, SpeedProfile, "speed_rps"), (load_nm, LoadProfile, "load_nm")):
+            if any(isinstance(x, cls) for x in (v if isinstance(v, (list, tuple)) else (v,))):
+                refuse(self.method.name, "speed_profile", f"{name} (a {cls.__name__})")
 
     def _etdrk4_only(self, what: str) -> None:
         if not isinstance(self.method, ETDRK4):
@@ -308,9 +310,7 @@ class Simulator(eqx.Module):
         """Validate (speed [rps], load [N m]) on the host, numbers or profiles (their whole
         range; `limits.check_operating_point`), and that the tach channels' edges are at
         least 4 samples apart; returns them (numbers as floats)."""
-        if isinstance(speed_rps, SpeedProfile) or isinstance(load_nm, LoadProfile):
-            refuse(self.method.name, "speed_profile",
-                   "speed_rps (a SpeedProfile)" if isinstance(speed_rps, SpeedProfile) else "load_nm (a LoadProfile)")
+        self._refuse_profiles(speed_rps, load_nm)
         speed, load = check_operating_point(self.train, self.fs_hz, speed_rps, load_nm)
         if self.modal is not None and speed > self.method.max_speed_rps:
             raise ValueError(f"speed_rps = {speed:g} is outside its valid range (0, {self.method.max_speed_rps:g}] "
@@ -344,8 +344,7 @@ class Simulator(eqx.Module):
         is concrete, `eqx.error_if` when traced (an error, or NaNs under EQX_ON_ERROR=nan).
         Under a method other than ETDRK4 its solver runs the draw as a batch of one."""
         if self.modal is not None:
-            if isinstance(speed_rps, SpeedProfile) or isinstance(load_nm, LoadProfile):
-                refuse(self.method.name, "speed_profile", "speed_rps / load_nm (a profile)")
+            self._refuse_profiles(speed_rps, load_nm)
             return self.modal(lead_axis(speed_rps), lead_axis(load_nm), lead_axis(excitations))[0]
         speed_rps = _finite("speed_rps", speed_rps, SpeedProfile)
         load_nm = _finite("load_nm", load_nm, LoadProfile)
@@ -393,6 +392,7 @@ class Simulator(eqx.Module):
         arrays: `eqx.filter_jit` holds a Python float static, so each new speed or load
         would compile a program of its own."""
         if self.modal is not None:
+            self._refuse_profiles(speed_rps, load_nm)
             return self.modal.run_batch(lead_axis(speed_rps), lead_axis(load_nm), lead_axis(excitations))[0]
         speed, load = _operand(speed_rps, SpeedProfile), _operand(load_nm, LoadProfile)
         _finite("speed_rps", speed, SpeedProfile)
@@ -404,9 +404,7 @@ class Simulator(eqx.Module):
         profile shared by every draw, or a list of B profiles (`speed.stack_profiles`);
         excitations with leading axis B (or None). Runs this Simulator's method."""
         if self.modal is not None:
-            if any(isinstance(v, cls) or (isinstance(v, (list, tuple)) and any(isinstance(x, cls) for x in v))
-                   for v, cls in ((speed_rps, SpeedProfile), (load_nm, LoadProfile))):
-                refuse(self.method.name, "speed_profile", "speed_rps / load_nm (profiles)")
+            self._refuse_profiles(speed_rps, load_nm)
             lead = {np.shape(v)[0] for v in jax.tree_util.tree_leaves((speed_rps, load_nm, excitations))
                     if np.ndim(v)}
             if not lead:

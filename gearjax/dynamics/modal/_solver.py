@@ -17,7 +17,7 @@ import numpy as np
 
 from ... import _checks
 from ..antialias import decimate_centred
-from ..assembly import System, with_damping
+from ..assembly import System
 from ..methods import AbstractSolver, refuse
 from ..ode import OdeModel, static_deflection
 from ._diffrax import ModalETDRK4, ModalTerm
@@ -220,10 +220,6 @@ class ModalSolver(AbstractSolver):
         perm[free] = rest
         return eqx.tree_at(lambda s: (s.modal_omega, s.modal_phi, s.modal_c), system,
                            (system.modal_omega[perm], system.modal_phi[:, perm], system.modal_c[perm]))
-
-    def with_damping(self, zeta, rig) -> "ModalSolver":
-        """`with_system` for modal damping zeta (as `Simulator.with_damping`; rig: the train's)."""
-        return self.with_system(with_damping(self.system, rig, zeta))
 
     @property
     def n_channels(self) -> int:
