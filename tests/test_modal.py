@@ -312,6 +312,8 @@ def test_gradients_match_finite_differences():
     ("khk", FS, dict(steps_per_sample=2), (2, 8)),           # explicit steps: 8 sub-samples, as before
     ("khk", FS, dict(n_sub=4), (1, 4)),
     ("bgu_spur_17_38", FS, dict(), (4, 8)),                  # GMS jumps: 5 us
+    ("bgu_spur_17_38", 100_000.0, dict(), (2, 8)),           # 5 us: no floor of 4 steps per sample
+    ("bgu_spur_17_38", 258_400.0, dict(), (1, 8)),           # 3.87 us: one step per sample
 ])
 def test_default_steps(preset, fs, kw, expect):
     """The default steps and sub-samples per output sample that the accuracy table of
@@ -386,3 +388,23 @@ def test_faulted_tables_over_several_mesh_periods():
     with pytest.raises(ValueError, match="phase = 'state'"):
         ModalSolver(Simulator(get_train("bgu_spur_17_38"), faults=[F.MissingTooth(tooth=5)], fs_hz=FS,
                               duration_s=0.002, settle_s=0.0))
+
+
+def test_spur_default_steps_at_the_groups_sampling_rate():
+    """At the group's 258.4 kHz a spur pair's default is one 3.87 us step per sample (the
+    rule: steps of at most 5 us, whatever the rate) and blocks of 32 samples (at most 0.16 ms
+    above 50 kHz): bgu_spur_17_38 DIN 7, state phase, against ETDRK4 at 2.5 us over a
+    transient start (20 ms settle: the comparison is of one initial-value problem, not of a
+    settled record), RMS within 0.045 % (achieved 0.022 % on both channels: 2x margin;
+    docs/performance.md's table: 0.05 % over 0.5 s settled)."""
+    fs = 258_400.0
+    ch = ("vertical", "horizontal")
+    ref = Simulator(get_train("bgu_spur_17_38"), fs_hz=fs, duration_s=0.02, settle_s=0.02, max_step_us=2.5,
+                    channels=ch)
+    exc = ref.draw_excitations(draw_keys(4, [0]), ProfileErrorSpec(grade=7))
+    yr = np.asarray(ref.run_batch(jnp.array([40.0]), jnp.array([10.0]), exc))
+    solver = ModalSolver(ref)
+    assert (solver.st.S, solver.st.K, solver.st.M) == (1, 32, 8)
+    y = np.asarray(solver.run_batch([40.0], [10.0], exc))
+    rms, _ = _rel_rms(y, yr)
+    assert np.max(np.abs(rms)) < 4.5e-4, rms

@@ -133,41 +133,62 @@ def etd_squarings(system: System, h) -> tuple:
     return n_squarings(np.abs(L * h).sum(0).max() + 1.0), n_squarings(np.abs(L * h / 2).sum(0).max() + 1.0)
 
 
+def _cmul(a, b):
+    """(re, im) pairs of real arrays: a b (complex arithmetic on real arrays, which XLA
+    vectorises; its complex128 elementwise code is scalar on CPU)."""
+    return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
+
+
 def _horner(z, coefs):
-    """sum_j coefs[j] z^j by Horner's rule (one multiply-add per term: a small program)."""
-    acc = jnp.full_like(z, coefs[-1])
+    """sum_j coefs[j] z^j by Horner's rule for z = (re, im) (one multiply-add per term)."""
+    acc = (jnp.full_like(z[0], coefs[-1]), jnp.zeros_like(z[0]))
     for c in coefs[-2::-1]:
-        acc = acc * z + c
+        acc = _cmul(acc, z)
+        acc = (acc[0] + c, acc[1])
     return acc
 
 
 def _phi_scalar(z, k):
-    """phi_k(z) for complex z: series sum_j z^j / (j + k)! for |z| < 0.5 (22 terms: below
-    round-off there), closed form (e^z - sum_{j<k} z^j / j!) / z^k otherwise."""
-    small = jnp.abs(z) < 0.5
-    zs = jnp.where(small, z, 0.0)
-    series = _horner(zs, [1.0 / math.factorial(j + k) for j in range(22)])
-    zb = jnp.where(small, 1.0, z)
-    closed = jnp.exp(zb) - (_horner(zb, [1.0 / math.factorial(j) for j in range(k)]) if k else 0.0)
-    closed = closed / zb**k
-    return jnp.where(small, series, closed)
+    """phi_k(z) for complex z = (re, im) of real arrays: the series sum_j z^j / (j + k)! for
+    |z| < 0.5 (18 terms: the first left out is below 1e-21 of phi_k(0) = 1/k!), the closed
+    form (e^z - sum_{j<k} z^j / j!) / z^k otherwise (Hochbruck & Ostermann 2010, Eq. 2.10)."""
+    x, y = z
+    small = x * x + y * y < 0.25
+    zs = (jnp.where(small, x, 0.0), jnp.where(small, y, 0.0))
+    series = _horner(zs, [1.0 / math.factorial(j + k) for j in range(18)])
+    zb = (jnp.where(small, 1.0, x), jnp.where(small, 0.0, y))
+    ex = jnp.exp(zb[0])
+    u, v = ex * jnp.cos(zb[1]), ex * jnp.sin(zb[1])
+    if k:
+        p = _horner(zb, [1.0 / math.factorial(j) for j in range(k)])
+        u, v = u - p[0], v - p[1]
+        n2 = zb[0] * zb[0] + zb[1] * zb[1]
+        for _ in range(k):                    # / z, k times
+            u, v = (u * zb[0] + v * zb[1]) / n2, (v * zb[0] - u * zb[1]) / n2
+    return jnp.where(small, series[0], u), jnp.where(small, series[1], v)
 
 
 def _block_fn(w, c, h, k):
     """phi_k(B h) of the modal blocks B = [[0, 1], [-w^2, -c]] as four (n,) arrays
-    (qq, qp, pq, pp), from the two eigenvalues (Sylvester's formula, distinct roots)."""
-    disc = jnp.sqrt((c**2 - 4.0 * w**2).astype(jnp.complex128))
-    l1, l2 = 0.5 * (-c + disc), 0.5 * (-c - disc)
-    f1, f2 = _phi_scalar(l1 * h, k), _phi_scalar(l2 * h, k)
-    d = l1 - l2
-    # f(B) = [f1 (B - l2 I) - f2 (B - l1 I)] / (l1 - l2)
-    a = (f1 - f2) / d                    # coefficient of B
-    b = (l1 * f2 - l2 * f1) / d          # coefficient of I
-    qq = b
-    qp = a
-    pq = -a * w**2
-    pp = b - a * c
-    return tuple(jnp.real(v) for v in (qq, qp, pq, pp))
+    (qq, qp, pq, pp), from the two eigenvalues l1,2 = (-c +- sqrt(c^2 - 4 w^2)) / 2 by
+    Sylvester's formula (distinct roots): f(B) = a B + b I, a = (f1 - f2) / (l1 - l2),
+    b = (l1 f2 - l2 f1) / (l1 - l2). An underdamped mode (complex roots, l2 = conj l1, f2 =
+    conj f1): a = 2 Im f1 / s, b = Re f1 + c a / 2 (s = sqrt(4 w^2 - c^2)); an overdamped one
+    (real roots): a = (f1 - f2) / s, b = (l1 f2 - l2 f1) / s (s = sqrt(c^2 - 4 w^2))."""
+    D = c**2 - 4.0 * w**2
+    over = D > 0
+    s = jnp.sqrt(jnp.abs(D))
+    l1 = jnp.where(over, 0.5 * (s - c), -0.5 * c)             # Re l1
+    f1 = _phi_scalar((l1 * h, jnp.where(over, 0.0, 0.5 * s) * h), k)
+    l2 = jnp.where(over, -0.5 * (c + s), 0.0)                 # the second real root (overdamped)
+    f2 = _phi_scalar((l2 * h, jnp.zeros_like(l2 * h)), k)[0]
+    # every coefficient ends in a division, which XLA does not fuse into a consumer that reads
+    # an element many times (the modal solver's events broadcast over a block's steps): the
+    # cheap multiply-adds of the series before it would be recomputed per element of that
+    # consumer (5x slower spur blocks when b was f1 + c a / 2)
+    a = jnp.where(over, (f1[0] - f2) / s, 2.0 * f1[1] / s)
+    b = jnp.where(over, (l1 * f2 - l2 * f1[0]) / s, (s * f1[0] + c * f1[1]) / s)
+    return b, a, -a * w**2, b - a * c
 
 
 def modal_etd_matrices(system: System, h) -> ETDMatrices:

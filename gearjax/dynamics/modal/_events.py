@@ -149,9 +149,15 @@ def _crossings(tau0, nu, beta, T, h, n_ev):
     return r, valid, i, sigma, n
 
 
-def _onehot_steps(i, valid, n_steps, dtype=jnp.float64):
-    """(n_ev, B) step indices -> (n_steps, n_ev, B) one-hot weights."""
-    return ((jnp.arange(n_steps)[:, None, None] == i[None]) & valid[None]).astype(dtype)
+def _place_steps(i, valid, v, n_steps):
+    """Event values v (C, E, B) put in their steps i (E, B) (the valid ones) and summed over
+    the events: (n_steps, C, B). A scatter-add reads each value once; a product with one-hot
+    step weights let XLA fuse v's computation into it and redo it for every step (the
+    modal solver's spur blocks ran 5x slower so)."""
+    C, E, B = v.shape
+    upd = jnp.transpose(jnp.where(valid[None], v, 0.0), (1, 2, 0))            # (E, B, C)
+    b = jnp.broadcast_to(jnp.arange(B)[None], i.shape)
+    return jnp.zeros((n_steps, C, B), v.dtype).at[i, :, b].add(upd)
 
 
 def _table_lookup(tab, tau, periods: int = 1):

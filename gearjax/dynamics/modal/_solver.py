@@ -63,13 +63,13 @@ class ModalSolver(AbstractSolver):
     sim: a `Simulator` (its system, fs_hz, n_out, n_lead, channels, phase);
     steps_per_sample: ETDRK4 steps per output sample (default: in the state phase steps of
         at most 20 us, at least 1 per sample; in the nominal phase at most 10 us, at least 2
-        per sample; at most 5 us and at least 4 per sample when the GMS table has jumps, spur
-        pairs; docs/performance.md);
+        per sample; at most 5 us when the GMS table has jumps, spur pairs; docs/performance.md);
     n_sub: sub-samples per step of the state-independent force (even; default 8, and with
         the state phase's default steps of a jump-free mesh as many as keep them at most
         1.25 us apart: 16 at 50 kHz);
     block: output samples per block, over which the mesh phase is linearised (default 8;
-        with GMS jumps at most 0.2 ms of samples: the jump times follow the straight line);
+        with GMS jumps at most 0.2 ms and 8 samples up to 50 kHz, above it at most 0.16 ms and
+        32 samples: the jump times follow the straight line; docs/performance.md);
     blocks_per_step: blocks per diffrax step (default 32: 512 samples; fewer for short signals);
     dtype: "float64" (default) or "float32" (the chain's state, coefficients, outputs);
     phase: "state" or "nominal" (default: the simulator's);
@@ -129,13 +129,14 @@ class ModalSolver(AbstractSolver):
         # 2.0 % off in the nominal phase (khk), which keeps 10 us steps (0.52 %)
         default_sub = steps_per_sample is None and n_sub is None and not jumps and phase == "state"
         if steps_per_sample is None:
-            steps_per_sample = (max(4, math.ceil(2e5 / fs - 1e-9)) if jumps else
+            steps_per_sample = (max(1, math.ceil(2e5 / fs - 1e-9)) if jumps else
                                 max(1, math.ceil(5e4 / fs - 1e-9)) if phase == "state" else
                                 max(2, math.ceil(1e5 / fs - 1e-9)))
         if n_sub is None:
             n_sub = max(8, 2 * math.ceil(8e5 / (2 * fs * steps_per_sample) - 1e-9)) if default_sub else 8
-        if block is None:                # jumps: the phase's straight line over <= 0.2 ms (docs/performance.md)
-            block = max(1, min(8, int(round(2e-4 * fs)))) if jumps else 8
+        if block is None:                # jumps: the phase's straight line over <= 0.16-0.2 ms (docs/performance.md)
+            block = ((max(1, min(8, int(round(2e-4 * fs)))) if fs <= 5e4 else min(32, int(1.6e-4 * fs + 1e-9)))
+                     if jumps else 8)
         S = _checks.integer("steps_per_sample", steps_per_sample, 1, 1000)
         n_sub = _checks.integer("n_sub", n_sub, 2, 256)
         if n_sub % 2:

@@ -13,7 +13,7 @@ from ..._interp import wrap
 from ..etdrk4 import _block_fn
 from ._algebra import _force_col, _gamma
 from ._draws import _Draws, _exc_force, _exc_jumps, _force_at
-from ._events import _crossings, _gms_value, _jump_model, _onehot_steps, _table_lookup
+from ._events import _crossings, _gms_value, _jump_model, _place_steps, _table_lookup
 from ._plan import _Plan, _Static
 
 
@@ -47,7 +47,6 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
         for a jump, a step A Gamma_0 for a kink): the residual at the event's own instant
         rather than at the step's middle."""
         Zc, Dt = acc
-        oh = _onehot_steps(i, valid, KS)                                     # (KS, E, B)
         kk = jnp.clip(jnp.ceil(sigma / dl - 1e-9) - 1, 0, M - 1).astype(jnp.int32)
         b2 = jnp.concatenate([plan.b[2 * j], plan.b[2 * j]])[:, None, None]
         parts = []
@@ -59,7 +58,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
                 tail = jnp.take(plan.T1[j, half], ka, axis=1) - sigma[None] * tail
             corr = -b2 * jnp.concatenate([gq, gp]) - tail                   # (2n_a, E, B)
             inside = valid & (sigma <= end * (1 + 1e-12))
-            parts.append(jnp.einsum("keb,ceb->kcb", oh, corr * (A * inside)[None]))
+            parts.append(_place_steps(i, valid, corr * (A * inside)[None], KS))
         X, Xa = parts
         out = jnp.concatenate([X, jnp.einsum("rc,kcb->krb", bq, X), jnp.einsum("rc,kcb->krb", bq, Xa)], 1)
         Zc = out if Zc is None else Zc + out
@@ -67,7 +66,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
             shape = (_force_col(_block_fn(wcol, ccol, (h - sigma)[None], 0)) if order == 0
                      else _gamma(wcol, ccol, (h - sigma)[None], 0))
             d = -b2 * jnp.concatenate(shape) * (A * valid * (sigma - 0.5 * h) / rate[None])[None]
-            d = jnp.einsum("keb,ceb->kcb", oh, d)
+            d = _place_steps(i, valid, d, KS)
             Dt = d if Dt is None else Dt + d
         return Zc, Dt
 
@@ -113,9 +112,8 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
             # the chain's dk: a jump J at the cell's centre
             _, valid, i, sigma, cnt = _crossings(tau0, rate, (cl[ci] + 0.5) / n_ph, T, h, st.n_events[j])
             Jv = jumps.at(ci, cnt) * valid
-            oh = _onehot_steps(i, valid, KS)
-            dm = dm - jnp.einsum("keb,eb->kb", oh, Jv * (sigma <= 0.5 * h))  # stages after it: continued
-            dc = dc - jnp.einsum("keb,eb->kb", oh, Jv)
+            dm = dm - _place_steps(i, valid, (Jv * (sigma <= 0.5 * h))[None], KS)[:, 0]  # stages after it: continued
+            dc = dc - _place_steps(i, valid, Jv[None], KS)[:, 0]
             # the jump's response Gamma_0(h - sigma) J (d - d_ref)(sigma) and, in the state phase,
             # its time moving with the phase's residual: to first order an impulse J d dtau / nu'
             # (the jump comes earlier) with the impulse response G(h - sigma), dtau at the jump
@@ -130,7 +128,7 @@ def _macro_step(plan: _Plan, st: _Static, dr: _Draws, t0, Y):
             if st.phase == "state":
                 gi = jnp.concatenate(_force_col(_block_fn(wcol, ccol, (h - sigma)[None], 0))) * (Jv / rate[None])[None]
                 parts += [gi, gi * s_[None], gi * ((s_ - 0.5) * s_)[None]]
-            gsum = [a + jnp.einsum("keb,ceb->kcb", oh, v) for a, v in zip(gsum, parts)]
+            gsum = [a + _place_steps(i, valid, v, KS) for a, v in zip(gsum, parts)]
         if jumps.n_c:
             gev.append((tuple(gsum), j))
         fe, Ze = None, (None, None)
