@@ -26,7 +26,7 @@ $(1)/bin/pip install -q --upgrade pip && \
 $(1)/bin/pip install -q $$cflag -e '.[test]'
 endef
 
-.PHONY: demo test test-all test-profile test-all-pythons check-wheel constraints bench dataset reproduce calibrate clean
+.PHONY: demo test test-all test-profile test-all-pythons check-wheel check-gpu-extra constraints bench dataset reproduce calibrate clean
 
 $(STAMP): pyproject.toml $(wildcard constraints/py*.txt)
 	@if [ ! -x $(BIN)/python ]; then \
@@ -80,6 +80,10 @@ test-all-pythons:
 # Build the wheel, install it alone in an empty venv, run it from outside the source tree.
 check-wheel:
 	PY="$(PY)" bash scripts/check_wheel.sh
+
+# The [gpu] extra resolves with each constraints/pyX.Y.txt (dry run: nothing installed; .ci/run runs it)
+check-gpu-extra: $(STAMP)
+	PY=$(BIN)/python bash scripts/check_gpu_extra.sh
 
 # Re-resolve constraints/pyX.Y.txt for LOCK_PYTHONS with the newest versions within pyproject's
 # ranges; then run test-all-pythons and commit them. 3.11 is left out by default: its file keeps
