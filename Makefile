@@ -26,7 +26,7 @@ $(1)/bin/pip install -q --upgrade pip && \
 $(1)/bin/pip install -q $$cflag -e '.[test]'
 endef
 
-.PHONY: demo test test-all test-profile test-all-pythons check-wheel check-gpu-extra constraints bench dataset reproduce calibrate clean
+.PHONY: demo test test-all test-profile test-all-pythons check-wheel check-gpu-extra bench-gpu constraints bench dataset reproduce calibrate clean
 
 $(STAMP): pyproject.toml $(wildcard constraints/py*.txt)
 	@if [ ! -x $(BIN)/python ]; then \
@@ -80,6 +80,12 @@ test-all-pythons:
 # Build the wheel, install it alone in an empty venv, run it from outside the source tree.
 check-wheel:
 	PY="$(PY)" bash scripts/check_wheel.sh
+
+# The throughput bench on the device JAX picks (a GPU with the [gpu] extra), batches 1024-16384, float64
+# and float32, one JSON: benchmarks/bench_gpu.py (BENCH_GPU_ARGS, e.g. --batches 256,1024)
+BENCH_GPU_ARGS ?=
+bench-gpu: $(STAMP)
+	$(BIN)/python benchmarks/bench_gpu.py --out out/bench_gpu.json $(BENCH_GPU_ARGS)
 
 # The [gpu] extra resolves with each constraints/pyX.Y.txt (dry run: nothing installed; .ci/run runs it)
 check-gpu-extra: $(STAMP)
