@@ -197,17 +197,24 @@ def test_nominal_phase_is_the_same_ode():
     assert np.max(np.abs(rms)) < 3e-4, rms
 
 
-def test_against_reference_spur_with_jumps():
+@pytest.mark.parametrize("fs,settle_s,steps", [
+    (FS, 0.1, (4, 8, 8)),               # 50 kHz: 4 steps of 5 us per sample, blocks of 8
+    (258_400.0, 0.02, (1, 32, 8)),      # the group's rate: one 3.87 us step per sample, blocks of 32
+])
+def test_against_reference_spur_with_jumps(fs, settle_s, steps):
     """bgu_spur_17_38 (GMS jumps: pairs entering and leaving), DIN 7 (the profile force
-    jumps at engagement), state phase: RMS within 0.045 % (achieved 0.023 % on both
-    channels: 1.9x margin)."""
+    jumps at engagement), state phase, at the default steps (at most 5 us whatever the rate)
+    and blocks (at most 0.16 ms and 32 samples above 50 kHz): RMS within 0.045 % against
+    ETDRK4 at 2.5 us (achieved 0.023 % at 50 kHz and 0.022 % at 258.4 kHz on both channels:
+    2x margin). At 258.4 kHz after a 20 ms settle: the comparison is of one initial-value
+    problem, not of a settled record."""
     ch = ("vertical", "horizontal")
-    ref = Simulator(get_train("bgu_spur_17_38"), fs_hz=FS, duration_s=0.02, settle_s=0.1, max_step_us=2.5,
+    ref = Simulator(get_train("bgu_spur_17_38"), fs_hz=fs, duration_s=0.02, settle_s=settle_s, max_step_us=2.5,
                     channels=ch)
     exc = ref.draw_excitations(draw_keys(4, [0]), ProfileErrorSpec(grade=7))
     yr = np.asarray(ref.run_batch(jnp.array([40.0]), jnp.array([10.0]), exc))
     solver = ModalSolver(ref)
-    assert solver.st.S == 4 and len(solver.st.gms_cells[0]) == 2
+    assert (solver.st.S, solver.st.K, solver.st.M) == steps and len(solver.st.gms_cells[0]) == 2
     y = np.asarray(solver.run_batch([40.0], [10.0], exc))
     rms, _ = _rel_rms(y, yr)
     assert np.max(np.abs(rms)) < 4.5e-4, rms
@@ -388,23 +395,3 @@ def test_faulted_tables_over_several_mesh_periods():
     with pytest.raises(ValueError, match="phase = 'state'"):
         ModalSolver(Simulator(get_train("bgu_spur_17_38"), faults=[F.MissingTooth(tooth=5)], fs_hz=FS,
                               duration_s=0.002, settle_s=0.0))
-
-
-def test_spur_default_steps_at_the_groups_sampling_rate():
-    """At the group's 258.4 kHz a spur pair's default is one 3.87 us step per sample (the
-    rule: steps of at most 5 us, whatever the rate) and blocks of 32 samples (at most 0.16 ms
-    above 50 kHz): bgu_spur_17_38 DIN 7, state phase, against ETDRK4 at 2.5 us over a
-    transient start (20 ms settle: the comparison is of one initial-value problem, not of a
-    settled record), RMS within 0.045 % (achieved 0.022 % on both channels: 2x margin;
-    docs/performance.md's table: 0.05 % over 0.5 s settled)."""
-    fs = 258_400.0
-    ch = ("vertical", "horizontal")
-    ref = Simulator(get_train("bgu_spur_17_38"), fs_hz=fs, duration_s=0.02, settle_s=0.02, max_step_us=2.5,
-                    channels=ch)
-    exc = ref.draw_excitations(draw_keys(4, [0]), ProfileErrorSpec(grade=7))
-    yr = np.asarray(ref.run_batch(jnp.array([40.0]), jnp.array([10.0]), exc))
-    solver = ModalSolver(ref)
-    assert (solver.st.S, solver.st.K, solver.st.M) == (1, 32, 8)
-    y = np.asarray(solver.run_batch([40.0], [10.0], exc))
-    rms, _ = _rel_rms(y, yr)
-    assert np.max(np.abs(rms)) < 4.5e-4, rms
