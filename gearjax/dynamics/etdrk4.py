@@ -151,7 +151,7 @@ def _horner(z, coefs):
 def _phi_scalar(z, k):
     """phi_k(z) for complex z = (re, im) of real arrays: the series sum_j z^j / (j + k)! for
     |z| < 0.5 (18 terms: the first left out is below 1e-21 of phi_k(0) = 1/k!), the closed
-    form (e^z - sum_{j<k} z^j / j!) / z^k otherwise (Hochbruck & Ostermann 2010, Eq. 2.10)."""
+    form (e^z - sum_{j<k} z^j / j!) / z^k otherwise (the phi functions of exponential integrators)."""
     x, y = z
     small = x * x + y * y < 0.25
     zs = (jnp.where(small, x, 0.0), jnp.where(small, y, 0.0))
@@ -182,10 +182,9 @@ def _block_fn(w, c, h, k):
     f1 = _phi_scalar((l1 * h, jnp.where(over, 0.0, 0.5 * s) * h), k)
     l2 = jnp.where(over, -0.5 * (c + s), 0.0)                 # the second real root (overdamped)
     f2 = _phi_scalar((l2 * h, jnp.zeros_like(l2 * h)), k)[0]
-    # every coefficient ends in a division, which XLA does not fuse into a consumer that reads
-    # an element many times (the modal solver's events broadcast over a block's steps): the
-    # cheap multiply-adds of the series before it would be recomputed per element of that
-    # consumer (5x slower spur blocks when b was f1 + c a / 2)
+    # (a consumer that reads these many times must not take them into its fusion: XLA then
+    # recomputes the series per element read; the modal solver's events use a scatter-add,
+    # `modal._events._place_steps`, for that reason)
     a = jnp.where(over, (f1[0] - f2) / s, 2.0 * f1[1] / s)
     b = jnp.where(over, (l1 * f2 - l2 * f1[0]) / s, (s * f1[0] + c * f1[1]) / s)
     return b, a, -a * w**2, b - a * c
