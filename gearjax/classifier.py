@@ -29,9 +29,17 @@ import numpy as np
 from . import _checks
 from .features import feature_names, features
 
-__all__ = ["CLASSES", "FAULT_LABELS", "FaultClassifier", "training_set", "cache_key", "train", "record_features",
+__all__ = ["CLASSES", "FEATURE_OPTIONS", "FAULT_LABELS", "FaultClassifier", "training_set", "cache_key", "train", "record_features",
            "transform_features"]
 
+#: the feature options of `gearjax train-classifier` (gearjax.features): the band up to 16
+#: mesh orders (a fault's impulses excite the mesh resonances: on bgu_spur_17_38 3.7, 4.5
+#: and 9.1 kHz, 5.4-13.4 mesh orders at 40 rps; a 5.5-order band holds 1e-4 of a record's
+#: power at 20 rps; 17 orders stay inside the 0.4 fs passband of a 50 kHz record's
+#: anti-alias filter up to 19 x 60 rps), the difference signal's floor at
+#: 0.1 of the TSA's RMS (above gearjax's own ideal-gear residual, 0.01-0.09; a
+#: noise-free record of identical teeth then reads as healthy, not as round-off ratios)
+FEATURE_OPTIONS = {"band_mesh_orders": 16.0, "floor": 0.1}
 CLASSES = ("healthy", "missing", "breakage", "spall", "through", "destruction", "crack")
 #: dataset label `fault_type` -> class name (the store's labels name the through-face fault in full)
 FAULT_LABELS = {"healthy": "healthy", "missing": "missing", "breakage": "breakage", "spall": "spall",
@@ -160,11 +168,17 @@ class FaultClassifier(eqx.Module):
     classes: tuple = eqx.field(static=True)
     names: tuple = eqx.field(static=True)
     options: tuple = eqx.field(static=True)          # feature options, as sorted (key, value) pairs
+    inputs: tuple = eqx.field(static=True, default=())   # the features the MLP reads (() = all of names)
+
+    @property
+    def columns(self) -> np.ndarray:
+        """The indices into `names` of the MLP's inputs."""
+        return np.arange(len(self.names)) if not self.inputs else np.array([self.names.index(n) for n in self.inputs])
 
     def logits(self, X):
-        """X: raw features (n, n_features) (`record_features`) -> logits (n, n_classes)."""
-        Z = (jnp.asarray(transform_features(self.names, np.asarray(X))) - self.mean) / self.scale
-        return jax.vmap(self.mlp)(Z)
+        """X: raw features (n, len(names)) (`record_features`) -> logits (n, n_classes)."""
+        Z = transform_features(self.names, np.asarray(X))[:, self.columns]
+        return jax.vmap(self.mlp)((jnp.asarray(Z) - self.mean) / self.scale)
 
     def predict_proba(self, X) -> np.ndarray:
         return np.asarray(jax.nn.softmax(self.logits(X), -1))
@@ -177,7 +191,7 @@ class FaultClassifier(eqx.Module):
         options, the MLP's shape)."""
         leaves = jax.tree_util.tree_leaves(eqx.filter(self.mlp, eqx.is_array))
         head = {"format": "gearjax.FaultClassifier/1", "classes": list(self.classes), "names": list(self.names),
-                "options": dict(self.options), "width": int(self.mlp.width_size), "depth": int(self.mlp.depth),
+                "options": dict(self.options), "inputs": list(self.inputs), "width": int(self.mlp.width_size), "depth": int(self.mlp.depth),
                 "in": int(self.mlp.in_size), "out": int(self.mlp.out_size)}
         np.savez(path, header=np.asarray(json.dumps(head)), mean=np.asarray(self.mean), scale=np.asarray(self.scale),
                  **{f"leaf{i}": np.asarray(v) for i, v in enumerate(leaves)})
@@ -199,7 +213,7 @@ class FaultClassifier(eqx.Module):
                 mlp = eqx.combine(jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(arrays), leaves), static)
                 return cls(mlp=mlp, mean=jnp.asarray(z["mean"]), scale=jnp.asarray(z["scale"]),
                            classes=tuple(head["classes"]), names=tuple(head["names"]),
-                           options=tuple(sorted(head["options"].items())))
+                           options=tuple(sorted(head["options"].items())), inputs=tuple(head.get("inputs", ())))
         except (ValueError, KeyError, OSError):
             raise ValueError(f"--model {p}: not a gearjax classifier file (gearjax train-classifier writes one)") from None
 
@@ -209,9 +223,11 @@ def _mlp(n_in, n_out, width, depth, key):
 
 
 def train(X, y, names: Sequence[str], options: Optional[dict] = None, *, width: int = 64, depth: int = 2,
-          steps: int = 3000, learning_rate: float = 3e-3, weight_decay: float = 1e-3, seed: int = 0) -> FaultClassifier:
-    """Fit a `FaultClassifier` to raw features X (n, n_features) and classes y (n,) (indices
-    into `CLASSES`): full-batch AdamW on the class-balanced cross entropy, `steps` steps."""
+          steps: int = 3000, learning_rate: float = 3e-3, weight_decay: float = 1e-3, seed: int = 0,
+          inputs: Optional[Sequence[str]] = None) -> FaultClassifier:
+    """Fit a `FaultClassifier` to raw features X (n, len(names)) and classes y (n,) (indices
+    into `CLASSES`): full-batch AdamW on the class-balanced cross entropy, `steps` steps.
+    inputs: the names the MLP reads (default: all)."""
     import optax
 
     X = np.asarray(X, np.float64)
@@ -221,14 +237,20 @@ def train(X, y, names: Sequence[str], options: Optional[dict] = None, *, width: 
     _checks.integer("width", width, 2, 4096)
     _checks.integer("depth", depth, 1, 16)
     _checks.integer("steps", steps, 1, 10**7)
-    Z = transform_features(names, X)
+    names = tuple(names)
+    inputs = tuple(inputs) if inputs is not None else ()
+    bad = [n for n in inputs if n not in names]
+    if bad:
+        raise ValueError(f"inputs: {', '.join(bad)} not among the feature names")
+    cols = np.array([names.index(n) for n in inputs]) if inputs else np.arange(len(names))
+    Z = transform_features(names, X)[:, cols]
     mean, scale = Z.mean(0), Z.std(0)
     scale = np.where(scale > 1e-12, scale, 1.0)
     Zs = jnp.asarray((Z - mean) / scale)
     counts = np.bincount(y, minlength=len(CLASSES)).astype(float)
     w = jnp.asarray(np.where(counts > 0, len(y) / (np.maximum(counts, 1) * np.count_nonzero(counts)), 0.0))
     yj = jnp.asarray(y)
-    mlp = _mlp(X.shape[1], len(CLASSES), width, depth, jax.random.PRNGKey(seed))
+    mlp = _mlp(len(cols), len(CLASSES), width, depth, jax.random.PRNGKey(seed))
     params, static = eqx.partition(mlp, eqx.is_array)
     opt = optax.adamw(learning_rate, weight_decay=weight_decay)
 
@@ -248,4 +270,4 @@ def train(X, y, names: Sequence[str], options: Optional[dict] = None, *, width: 
 
     mlp = eqx.combine(run(params), static)
     return FaultClassifier(mlp=mlp, mean=jnp.asarray(mean), scale=jnp.asarray(scale), classes=CLASSES,
-                           names=tuple(names), options=tuple(sorted((options or {}).items())))
+                           names=names, options=tuple(sorted((options or {}).items())), inputs=inputs)

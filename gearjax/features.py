@@ -40,7 +40,7 @@ import numpy as np
 
 from . import _checks
 from . import signals as S
-from .diagnostics import difference_signal_jnp, indicators_of_tsa_jnp, kurtosis_jnp, tsa_jnp
+from .diagnostics import difference_signal_jnp, envelope_jnp, indicators_of_tsa_jnp, kurtosis_jnp, tsa_jnp
 
 __all__ = ["features", "feature_names", "feature_vector"]
 
@@ -107,15 +107,32 @@ def _resample(x, fs: float, shaft_rps: float, spr: int, t0: float, t1: float):
     return jnp.sum(xs * w, -2) if not isinstance(x, np.ndarray) else np.sum(xs * w, -2)
 
 
-def _wheel(xa, spr: int, z: int) -> dict:
-    """The per-wheel features of the angle-domain record xa (..., n_rev spr) of that wheel."""
+def _floor_sequence(spr: int, z: int) -> np.ndarray:
+    """The fixed white sequence of the difference-signal floor: spr standard normal values
+    (NumPy's PCG64, seed 0), the mesh harmonics and first sidebands removed as from d
+    (`difference_signal_jnp`), scaled to unit RMS. Deterministic: the same floor for
+    every record and machine of these spr and z."""
+    g = np.random.default_rng(0).standard_normal(spr)
+    g = np.asarray(difference_signal_jnp(jnp.asarray(g - g.mean()), z, None, 1))
+    return g / np.sqrt(np.mean(g**2))
+
+
+def _wheel(xa, spr: int, z: int, floor: float = 0.0) -> dict:
+    """The per-wheel features of the angle-domain record xa (..., n_rev spr) of that wheel;
+    floor > 0: the difference signal d plus `floor` x the TSA's RMS of a fixed white
+    sequence (`_floor_sequence`) before fm4, envelope kurtosis, residual and peak_tooth."""
     tsa = tsa_jnp(xa, spr)
     tsa = tsa - jnp.mean(tsa, -1, keepdims=True)
     ind = indicators_of_tsa_jnp(tsa, z, None, 1)
     rms_t = jnp.sqrt(jnp.mean(tsa**2, -1))
     d = difference_signal_jnp(tsa, z, None, 1)
+    if floor > 0.0:
+        d = d + floor * rms_t[..., None] * _floor_sequence(spr, z)
+        fm4, env_k = kurtosis_jnp(d), kurtosis_jnp(envelope_jnp(d))
+    else:
+        fm4, env_k = ind["fm4"], ind["envelope_kurtosis"]
     amp = jnp.abs(jnp.fft.rfft(tsa, axis=-1)) * 2.0 / spr
-    out = {"fm0": ind["fm0"], "fm4": ind["fm4"], "envelope_kurtosis": ind["envelope_kurtosis"],
+    out = {"fm0": ind["fm0"], "fm4": fm4, "envelope_kurtosis": env_k,
            "residual": jnp.sqrt(jnp.mean(d**2, -1)) / rms_t}
     for h in (1, 2, 3):
         a_h = amp[..., h * z]
@@ -134,7 +151,8 @@ def _wheel(xa, spr: int, z: int) -> dict:
 
 
 def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None, pulses_per_rev: int = 1,
-             band_mesh_orders: float = 5.5, bin_width: float = 0.1, max_mesh_order: float = 3.5) -> dict:
+             band_mesh_orders: float = 5.5, bin_width: float = 0.1, max_mesh_order: float = 3.5,
+             floor: float = 0.0) -> dict:
     """Features (module doc) of the record x ((T,) or (k, T): k records of one machine) at
     fs_hz [Hz]; speed_rps: the pinion (input) shaft's speed [rps], a float (constant,
     differentiable path) or one value per sample; or tach: its pulse train ((T,),
@@ -143,11 +161,15 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
     cover at least 2 revolutions of the gear. band_mesh_orders: the record is low-passed
     to that many mesh orders first (at the mean mesh frequency; fs_hz must exceed twice
     it, plus one mesh order of raised-cosine edge), so the features of one machine's
-    vibration are the same at any sampling rate."""
+    vibration are the same at any sampling rate. floor: the difference signal's noise
+    floor, a share of the TSA's RMS (0: none; `_wheel`): a noise-free record, whose d
+    may vanish (identical teeth), then gives the indicators of one measured with a
+    sensor floor at that level, not ratios of round-off."""
     zp = _checks.integer("z_pinion", z_pinion, 5, 1000)
     zg = _checks.integer("z_gear", z_gear, 5, 1000)
     fs = _checks.number("fs_hz", fs_hz, 0.0, None, lo_open=True, unit="Hz")
     n_bins = _n_bins(bin_width, max_mesh_order)
+    floor = _checks.number("floor", floor, 0.0, 1.0, note="a share of the TSA's RMS")
     band = _checks.number("band_mesh_orders", band_mesh_orders, max_mesh_order, 20.0, unit="mesh orders",
                           note="at least max_mesh_order")
     xa = jnp.asarray(x, jnp.float64) if not isinstance(x, np.ndarray) else np.asarray(x, np.float64)
@@ -222,7 +244,7 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
     for name, z, ratio in (("pinion", zp, 1.0), ("gear", zg, zp / zg)):
         spr = _spr(z, band)
         tracked[name] = angle(ratio, spr)
-        for k, v in _wheel(tracked[name], spr, z).items():
+        for k, v in _wheel(tracked[name], spr, z, floor).items():
             out[f"{name}_{k}"] = v
     if constant:
         xa = xa[..., i0:i1]

@@ -114,3 +114,38 @@ def test_the_sampling_rate_does_not_change_the_features():
             assert float(b[k]) == pytest.approx(float(a[k]), abs=1e-3), k
         else:
             assert float(b[k]) == pytest.approx(float(a[k]), rel=4e-5), k
+
+
+def test_the_floor_makes_identical_teeth_gaussian_and_keeps_a_missing_tooth():
+    """A noise-free mesh tone (every tooth the same): its difference signal d vanishes, and
+    fm4 / peak_tooth are ratios of round-off. With floor = 0.1 the gear's d is the floor
+    alone: residual = 0.1 (1e-6), fm4 and the envelope kurtosis those of the documented
+    sequence (white, PCG64 seed 0, mesh harmonics and first sidebands removed), near a
+    Gaussian's 3 and a Rayleigh envelope's 3.245. One tooth's passage lost (the tone at
+    zero over about one tooth, d 0.13 of the TSA's RMS) stays far above the floor's
+    indicators (fm4 48 -> 21 with the floor, peak_tooth 32 -> 21); a fault half as
+    deep (d 0.065, under the floor) is mostly buried (fm4 48 -> 7)."""
+    from gearjax.diagnostics import difference_signal_jnp, envelope_jnp, kurtosis_jnp
+
+    tone = np.sin(2 * np.pi * F_MESH * T)
+    f0, f1 = features(tone, FS, SP, ZP, ZG, floor=0.1), features(tone, FS, SP, ZP, ZG)
+    assert float(f0["gear_residual"]) == pytest.approx(0.1, rel=1e-6)
+    assert float(f1["gear_residual"]) < 1e-6
+    spr = 1 << int(math.ceil(math.log2(max(2.5 * 6.5 * ZG, 256))))
+    g = np.random.default_rng(0).standard_normal(spr)
+    g = np.asarray(difference_signal_jnp(jnp.asarray(g - g.mean()), ZG, None, 1))
+    assert float(f0["gear_fm4"]) == pytest.approx(float(kurtosis_jnp(g)), rel=1e-6)
+    assert float(f0["gear_envelope_kurtosis"]) == pytest.approx(float(kurtosis_jnp(envelope_jnp(g))), rel=1e-6)
+    assert 2.5 < float(f0["gear_fm4"]) < 3.5 and 2.7 < float(f0["gear_envelope_kurtosis"]) < 3.8
+    dip = np.exp(-0.5 * ((np.mod(F_GEAR * T, 1.0) - 0.3) * ZG / 0.4) ** 2)
+    for depth, above in ((1.0, True), (0.5, False)):
+        a, b = features(tone * (1 - depth * dip), FS, SP, ZP, ZG, floor=0.1), features(tone * (1 - depth * dip), FS, SP, ZP, ZG)
+        assert (float(b["gear_residual"]) > 0.1) == above
+        assert float(b["gear_fm4"]) > 40                                   # without the floor: the same shape
+        if above:
+            assert float(a["gear_fm4"]) > 5 * float(f0["gear_fm4"])
+            assert float(a["gear_peak_tooth"]) > 8 * float(f0["gear_peak_tooth"])
+        else:
+            assert float(a["gear_fm4"]) < 0.2 * float(b["gear_fm4"])
+    with pytest.raises(ValueError, match="floor"):
+        features(tone, FS, SP, ZP, ZG, floor=-0.1)

@@ -52,6 +52,27 @@ def test_training_separates_and_the_file_round_trips(toy):
     assert again.classes == CLASSES and again.names == feature_names()
 
 
+def test_a_model_on_a_subset_of_the_features_round_trips(toy):
+    """`train(..., inputs=...)`: the MLP reads only those features (its input size), the
+    file keeps them, and a change in a feature outside them leaves the probabilities
+    exactly as they were, while one inside changes them."""
+    model, d, X, y = toy
+    inputs = [n for n in feature_names() if n.startswith("gear_") or n.startswith("record_")]
+    sub = train(X, y, feature_names(), inputs=inputs, steps=300)
+    assert sub.mlp.in_size == len(inputs) and np.array_equal(sub.predict(X), y)
+    sub.save(d / "sub.npz")
+    again = FaultClassifier.load(d / "sub.npz")
+    assert again.inputs == tuple(inputs)
+    np.testing.assert_allclose(again.predict_proba(X), sub.predict_proba(X), rtol=1e-12, atol=1e-15)
+    X2 = X.copy()
+    X2[:, feature_names().index("pinion_fm4")] *= 10
+    assert np.array_equal(sub.predict_proba(X2), sub.predict_proba(X))
+    X2[:, feature_names().index("gear_fm4")] *= 10
+    assert not np.allclose(sub.predict_proba(X2), sub.predict_proba(X))
+    with pytest.raises(ValueError, match="inputs"):
+        train(X, y, feature_names(), inputs=["no_such_feature"], steps=1)
+
+
 def test_classify_prints_each_record(toy, capsys):
     """`classify --json` on a minimal .npz of each kind: the class and probabilities the
     API gives for the same record, and the fault decision."""
@@ -93,6 +114,8 @@ def test_classify_refuses_bad_input_in_one_line(toy, tmp_path, capsys, make, arg
     (["--spec", "missing.toml"], "--spec missing.toml: file does not exist"),
     (["--test-spec", "speeds"], "--test-spec speeds: give NAME=SPEC.toml"),
     (["--out", "m.txt"], "--out m.txt"),
+    (["--floor", "1.5"], "--floor"),
+    (["--band-mesh-orders", "2"], "--band-mesh-orders"),
 ])
 def test_train_classifier_refuses_before_any_work(tmp_path, capsys, monkeypatch, args, msg):
     """One line, exit 2, nothing written, before any simulation."""

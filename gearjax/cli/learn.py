@@ -63,15 +63,26 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
                      holdout: float = typer.Option(0.25, "--holdout", help="Share of the training draws held out [0, 0.9]."),
                      steps: int = typer.Option(3000, "--steps", help="Optimiser steps (full batch)."),
                      seed: int = typer.Option(0, "--seed", help="Seed of the hold-out split and the weights."),
+                     band: Optional[float] = typer.Option(None, "--band-mesh-orders",
+                                                          help="The features' band [mesh orders] (default: "
+                                                               "classifier.FEATURE_OPTIONS, 16)."),
+                     floor: Optional[float] = typer.Option(None, "--floor",
+                                                           help="The difference signal's floor, a share of the "
+                                                                "TSA's RMS [0, 1] (default 0.1)."),
                      features_cache: Optional[Path] = typer.Option(
                          None, "--features-cache", help="Folder of the specs' feature tables: read when there, else "
                                                         "computed and written (classifier.cache_key)."),
                      json_out: bool = JsonOpt):
     """Train the fault classifier on streamed specs and report per-class accuracy on held-out draws and specs."""
     from .. import _checks
-    from ..classifier import CLASSES, train, training_set
+    from ..classifier import CLASSES, FEATURE_OPTIONS, train, training_set
 
     h = _checks.number("--holdout", holdout, 0.0, 0.9)
+    options = dict(FEATURE_OPTIONS)
+    if band is not None:
+        options["band_mesh_orders"] = _checks.number("--band-mesh-orders", band, 3.5, 20.0, unit="mesh orders")
+    if floor is not None:
+        options["floor"] = _checks.number("--floor", floor, 0.0, 1.0)
     _checks.integer("--steps", steps, 1, 10**7)
     _checks.integer("--seed", seed, 0, None)
     tests = []
@@ -84,19 +95,19 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
     test_specs = [(n, s) for (n, _), s in zip(tests, _load_specs([p for _, p in tests], "--test-spec"))]
     t0 = time.perf_counter()
     log = None if json_out else (lambda m: typer.echo(m, err=True))
-    data = training_set(specs, log=log, cache=features_cache)
+    data = training_set(specs, options=options, log=log, cache=features_cache)
     t_data = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     n = len(data["y"])
     held = rng.random(n) < h
     t1 = time.perf_counter()
-    model = train(data["X"][~held], data["y"][~held], data["names"], steps=steps, seed=seed)
+    model = train(data["X"][~held], data["y"][~held], data["names"], options, steps=steps, seed=seed)
     t_train = time.perf_counter() - t1
     report = {"classes": list(CLASSES), "samples": n, "trained_on": int((~held).sum()),
               "train": _accuracy(model, data["X"][~held], data["y"][~held]),
               "held_out_draws": _accuracy(model, data["X"][held], data["y"][held])}
     for name, s in test_specs:
-        d = training_set([s], log=log, cache=features_cache)
+        d = training_set([s], options=options, log=log, cache=features_cache)
         report[f"held_out_{name}"] = _accuracy(model, d["X"], d["y"])
     model.save(out)
     report.update(model=str(out), model_bytes=out.stat().st_size, data_s=t_data, train_s=t_train,
