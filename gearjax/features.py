@@ -29,6 +29,13 @@ order-tracked at a number of samples per revolution set by the tooth count alone
 same vibration sampled at 20 kHz or at 258.4 kHz gives the same features.
 Differentiable in x (JAX) for a constant speed (a float `speed_rps`); a speed per sample
 or a tach uses `gearjax.signals.angular_resample` (NumPy, cubic) for the order tracking.
+
+Memory: a NumPy record stays in NumPy wherever an array's shape depends on the record's
+length or speed (the filter, the order tracking, the TSA, the record's moments, the
+spectrum); only the per-wheel arrays of spr samples (fixed by the tooth count) go through
+JAX. Eager JAX compiles a program per new shape and keeps it: a training set of records
+of every length (random speeds) grew to 10.7 GB and failed ("Cannot allocate memory")
+before this.
 """
 from __future__ import annotations
 
@@ -117,11 +124,19 @@ def _floor_sequence(spr: int, z: int) -> np.ndarray:
     return g / np.sqrt(np.mean(g**2))
 
 
+def _tsa(xa, spr: int):
+    """`tsa_jnp` of xa (..., n_rev spr); NumPy in, NumPy out (module doc, "Memory")."""
+    if not isinstance(xa, np.ndarray):
+        return tsa_jnp(xa, spr)
+    n_rev = xa.shape[-1] // spr
+    return xa[..., : n_rev * spr].reshape(xa.shape[:-1] + (n_rev, spr)).mean(-2)
+
+
 def _wheel(xa, spr: int, z: int, floor: float = 0.0) -> dict:
     """The per-wheel features of the angle-domain record xa (..., n_rev spr) of that wheel;
     floor > 0: the difference signal d plus `floor` x the TSA's RMS of a fixed white
     sequence (`_floor_sequence`) before fm4, envelope kurtosis, residual and peak_tooth."""
-    tsa = tsa_jnp(xa, spr)
+    tsa = _tsa(xa, spr)
     tsa = tsa - jnp.mean(tsa, -1, keepdims=True)
     ind = indicators_of_tsa_jnp(tsa, z, None, 1)
     rms_t = jnp.sqrt(jnp.mean(tsa**2, -1))
@@ -238,7 +253,8 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
              for row in rows]
         n = min(len(a) for a in r)
         out = np.stack([a[:n] for a in r])
-        return jnp.asarray(out if np.ndim(xa) == 2 else out[0])
+        out = out if np.ndim(xa) == 2 else out[0]
+        return out if isinstance(xa, np.ndarray) else jnp.asarray(out)
 
     out, tracked = {}, {}
     for name, z, ratio in (("pinion", zp, 1.0), ("gear", zg, zp / zg)):
@@ -248,19 +264,25 @@ def features(x, fs_hz, speed_rps=None, z_pinion=None, z_gear=None, *, tach=None,
             out[f"{name}_{k}"] = v
     if constant:
         xa = xa[..., i0:i1]
-    r = xa - jnp.mean(xa, -1, keepdims=True)          # the band-limited record, its ends dropped
-    out["record_kurtosis"] = kurtosis_jnp(r)
-    out["record_crest"] = jnp.max(jnp.abs(r), -1) / jnp.sqrt(jnp.mean(r**2, -1))
+    # shapes set by the record's length: NumPy for a NumPy record (module doc, "Memory")
+    xp = np if isinstance(xa, np.ndarray) else jnp
+    r = xa - xp.mean(xa, -1, keepdims=True)          # the band-limited record, its ends dropped
+    m2 = xp.mean(r**2, -1)
+    out["record_kurtosis"] = xp.mean(r**4, -1) / m2**2
+    out["record_crest"] = xp.max(xp.abs(r), -1) / xp.sqrt(m2)
     # the order spectrum of the pinion-angle record (tracked above), in mesh-order bins
     spr = _spr(zp, band)
-    a = tracked["pinion"] - jnp.mean(tracked["pinion"], -1, keepdims=True)
-    power = jnp.abs(jnp.fft.rfft(a, axis=-1)) ** 2
+    tp = tracked["pinion"]
+    xq = np if isinstance(tp, np.ndarray) else jnp
+    a = tp - xq.mean(tp, -1, keepdims=True)
+    power = xq.abs(xq.fft.rfft(a, axis=-1)) ** 2
     mesh_orders = np.fft.rfftfreq(a.shape[-1], 1.0 / spr) / zp
-    total = jnp.sum(power[..., 1:], -1)
+    total = xq.sum(power[..., 1:], -1)
     b = np.floor(mesh_orders / (max_mesh_order / n_bins)).astype(int)
     for i in range(n_bins):
         sel = np.flatnonzero((b == i) & (np.arange(b.size) > 0))
-        out[f"spectrum_b{i:02d}"] = jnp.log10(jnp.sum(power[..., sel], -1) / total + 1e-8)
+        out[f"spectrum_b{i:02d}"] = jnp.asarray(xq.log10(xq.sum(power[..., sel], -1) / total + 1e-8))
+    out["record_kurtosis"], out["record_crest"] = jnp.asarray(out["record_kurtosis"]), jnp.asarray(out["record_crest"])
     return out
 
 

@@ -59,9 +59,16 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
                      out: Path = typer.Option(..., "--out", help="Model file to write (.npz)."),
                      test_spec: List[str] = typer.Option([], "--test-spec",
                                                          help="NAME=SPEC.toml: a held-out spec reported by name "
-                                                              "(speeds, loads or tooth counts outside the training)."),
+                                                              "(speeds, loads or tooth counts outside the training); "
+                                                              "the specs of one NAME are pooled."),
                      holdout: float = typer.Option(0.25, "--holdout", help="Share of the training draws held out [0, 0.9]."),
                      steps: int = typer.Option(3000, "--steps", help="Optimiser steps (full batch)."),
+                     width: int = typer.Option(64, "--width", help="The MLP's hidden width."),
+                     depth: int = typer.Option(2, "--depth", help="The MLP's hidden layers."),
+                     weight_decay: float = typer.Option(1e-3, "--weight-decay", help="AdamW's weight decay [0, 1]."),
+                     exclude: List[str] = typer.Option([], "--exclude", help="PREFIX: the features whose names start "
+                                                                         "with it are not the MLP's inputs "
+                                                                         "(e.g. spectrum_)."),
                      seed: int = typer.Option(0, "--seed", help="Seed of the hold-out split and the weights."),
                      band: Optional[float] = typer.Option(None, "--band-mesh-orders",
                                                           help="The features' band [mesh orders] (default: "
@@ -85,6 +92,18 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
         options["floor"] = _checks.number("--floor", floor, 0.0, 1.0)
     _checks.integer("--steps", steps, 1, 10**7)
     _checks.integer("--seed", seed, 0, None)
+    _checks.integer("--width", width, 2, 4096)
+    _checks.integer("--depth", depth, 1, 16)
+    _checks.number("--weight-decay", weight_decay, 0.0, 1.0)
+    from ..features import feature_names
+
+    names = feature_names(**{k: v for k, v in FEATURE_OPTIONS.items() if k in ("bin_width", "max_mesh_order")})
+    inputs = [n for n in names if not any(n.startswith(e) for e in exclude)]
+    for e in exclude:
+        if not any(n.startswith(e) for n in names):
+            raise CLIError(f"--exclude {e}: no feature name starts with it (names: pinion_*, gear_*, record_*, spectrum_bNN)")
+    if not inputs:
+        raise CLIError("--exclude: every feature is excluded")
     tests = []
     for t in test_spec:
         if "=" not in t or not t.split("=", 1)[0]:
@@ -101,18 +120,19 @@ def train_classifier(spec: List[Path] = typer.Option(..., "--spec", help="Traini
     n = len(data["y"])
     held = rng.random(n) < h
     t1 = time.perf_counter()
-    model = train(data["X"][~held], data["y"][~held], data["names"], options, steps=steps, seed=seed)
+    model = train(data["X"][~held], data["y"][~held], data["names"], options, steps=steps, seed=seed, width=width,
+                  depth=depth, weight_decay=weight_decay, inputs=inputs if exclude else None)
     t_train = time.perf_counter() - t1
     report = {"classes": list(CLASSES), "samples": n, "trained_on": int((~held).sum()),
               "train": _accuracy(model, data["X"][~held], data["y"][~held]),
               "held_out_draws": _accuracy(model, data["X"][held], data["y"][held])}
-    for name, s in test_specs:
-        d = training_set([s], options=options, log=log, cache=features_cache)
+    for name in dict.fromkeys(n for n, _ in test_specs):          # specs of one NAME are pooled
+        d = training_set([s for n, s in test_specs if n == name], options=options, log=log, cache=features_cache)
         report[f"held_out_{name}"] = _accuracy(model, d["X"], d["y"])
     model.save(out)
     report.update(model=str(out), model_bytes=out.stat().st_size, data_s=t_data, train_s=t_train,
                   total_s=time.perf_counter() - t0, specs=[str(p) for p in spec],
-                  test_specs={n: p for n, p in tests})
+                  test_specs={n: [p for m, p in tests if m == n] for n, _ in tests})
     if json_out:
         echo_json(report)
         return
