@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Wheel check: build gearjax's wheel from a clean copy of the working tree, install it ALONE into an
 # empty venv (with constraints/pyX.Y.txt of that Python), and run it from a directory outside the
-# source tree: import, --version, `demo --fast`, `simulate --params <installed data>/phm09_fit.json`.
+# source tree: import, --version, `demo --fast`, `simulate --params <installed data>/phm09_fit.json`,
+# `classify --model <installed data>/spur_fault_classifier.npz` on the group's missing-tooth record.
 #
 #   bash scripts/check_wheel.sh            # Python: $PY, else python3.11 / 3.12 / 3.13 / python3 (>= 3.11)
 #   PY=python3.13 bash scripts/check_wheel.sh
@@ -80,7 +81,8 @@ check() {  # check NAME COMMAND...: runs it, output in $WORK/NAME.out
 check "wheel holds data" "$V/python" - "$WHEEL" <<'EOF'
 import sys, zipfile
 names = zipfile.ZipFile(sys.argv[1]).namelist()
-need = ["gearjax/data/phm09_fit.json", "gearjax/data/phm09_measured.csv", "gearjax/__main__.py", "gearjax/cli/app.py",
+need = ["gearjax/data/phm09_fit.json", "gearjax/data/phm09_measured.csv", "gearjax/data/spur_fault_classifier.npz",
+        "gearjax/data/spur_fault_classifier_report.json", "gearjax/__main__.py", "gearjax/cli/app.py",
         "gearjax/reference/__init__.py", "gearjax/reference/__main__.py"]
 missing = [n for n in need if n not in names]
 assert not missing, f"missing from the wheel: {missing}"
@@ -102,6 +104,20 @@ DATA=$("$V/python" -c 'import gearjax, pathlib; print(pathlib.Path(gearjax.__fil
 check "gearjax simulate --params" bash -c '"$1/gearjax" simulate --params "$2/phm09_fit.json" --preset phm09_helical \
   --speed-rps 40 --load-label High --json > "$3" && "$1/python" -c "import json, sys; print(json.load(open(sys.argv[1])))" "$3"' \
   _ "$V" "$DATA" "$WORK/simulate.json"
+# the shipped classifier on one of the group's records (the source tree's tests/data: not in the wheel),
+# written as the minimal .npz of docs/learning.md; the missing tooth must be called a fault
+check "gearjax classify" bash -c '"$1/python" -c "
+import numpy as np, sys
+x = np.fromfile(sys.argv[1], \"<f4\").reshape(-1, 4)[:, 0]
+np.savez(sys.argv[2], vertical=x.astype(np.float64), fs_hz=258400.0, speed_rps=40.0)
+" "$2/tests/data/bgu-spur/s17_38_fault_missing_tooth_signal_short.f32" "$3/missing.npz" &&
+  "$1/gearjax" classify --model "$4/spur_fault_classifier.npz" --preset bgu_spur_17_38 "$3/missing.npz" --json > "$3/classify.json" &&
+  "$1/python" -c "
+import json, sys
+r = json.load(open(sys.argv[1]))[\"records\"]
+print(r)
+assert len(r) == 1 and r[0][\"fault\"] is True, r
+" "$3/classify.json"' _ "$V" "$ROOT" "$WORK" "$DATA"
 
 N=$(( ${#PASSED[@]} + ${#FAILED[@]} ))
 if [ ${#FAILED[@]} -eq 0 ]; then

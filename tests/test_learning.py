@@ -116,6 +116,8 @@ def test_classify_refuses_bad_input_in_one_line(toy, tmp_path, capsys, make, arg
     (["--out", "m.txt"], "--out m.txt"),
     (["--floor", "1.5"], "--floor"),
     (["--band-mesh-orders", "2"], "--band-mesh-orders"),
+    (["--exclude", "nothing_"], "--exclude nothing_"),
+    (["--width", "1"], "--width"),
 ])
 def test_train_classifier_refuses_before_any_work(tmp_path, capsys, monkeypatch, args, msg):
     """One line, exit 2, nothing written, before any simulation."""
@@ -167,3 +169,57 @@ def test_feature_cache_reads_what_it_wrote_and_keys_on_the_spec(tmp_path, monkey
     assert list(again["spec"]) == [0, 0, 0, 1, 1, 1]
     other = DatasetSpec.from_toml(TINY_FAULTS.replace("seed = 3", "seed = 4"))
     assert C.cache_key(other) != C.cache_key(spec)
+
+
+SHIPPED = ROOT / "gearjax" / "data" / "spur_fault_classifier.npz"
+#: the group's ten 17:38 records (tests/data/bgu-spur/README.md): stem -> the true class
+GROUP = {"s17_38_ideal": "healthy", "s17_38_din7_seed11": "healthy", "s17_38_slope9um": "healthy",
+         "s17_38_form11um": "healthy", "s17_38_eccentricity20um": "healthy",
+         "s17_38_fault_missing_tooth": "missing", "s17_38_fault_tooth_breakage": "breakage",
+         "s17_38_fault_partial_face": "spall", "s17_38_fault_through_face": "through",
+         "s17_38_fault_tooth_destruction": "destruction"}
+
+
+def test_the_shipped_model_and_its_report_agree():
+    """gearjax/data/spur_fault_classifier.npz: the classes, the options of
+    `classifier.FEATURE_OPTIONS`, small (< 200 kB); its training report (beside it) names
+    the same classes and the model's size, and its confusion matrices add up to the
+    counts and accuracies it states."""
+    from gearjax.classifier import FEATURE_OPTIONS
+
+    model = FaultClassifier.load(SHIPPED)
+    assert model.classes == CLASSES and dict(model.options) == FEATURE_OPTIONS
+    assert SHIPPED.stat().st_size < 200_000
+    report = json.loads(SHIPPED.with_name("spur_fault_classifier_report.json").read_text())
+    assert report["classes"] == list(CLASSES) and report["model_bytes"] == SHIPPED.stat().st_size
+    for k in ("train", "held_out_draws", "held_out_speeds_loads", "held_out_teeth"):
+        conf = np.asarray(report[k]["confusion"])
+        assert conf.sum() == report[k]["n"] > 0
+        assert np.trace(conf) / conf.sum() == pytest.approx(report[k]["accuracy"], abs=1e-12)
+
+
+def test_classify_the_groups_records(tmp_path, capsys):
+    """The shipped model through `gearjax classify --json` on the group's ten records as the
+    minimal .npz of docs/learning.md (258.4 kHz, 40 rps, 0.25 s): one record each, the
+    probabilities the API gives for the same features. The four faults that lose a
+    tooth's contact (missing, breakage with tip loss, through-face cut, destruction:
+    record kurtosis 58-166 in the 16-order band, against 3.7-7.2 for the training's
+    healthy draws, 10th-90th percentile) are faults. (The records without a tooth fault are
+    not asserted: the model calls four of the five a crack, docs/learning.md says why.)"""
+    model = FaultClassifier.load(SHIPPED)
+    files = []
+    for stem in GROUP:
+        raw = np.fromfile(REF / f"{stem}_signal_short.f32", "<f4")
+        x = raw.reshape(-1, 3 if stem == "s17_38_ideal" else 4)[:, 0].astype(np.float64)
+        np.savez(tmp_path / f"{stem}.npz", vertical=x, fs_hz=258_400.0, speed_rps=40.0)
+        files.append(str(tmp_path / f"{stem}.npz"))
+    assert main(["classify", "--model", str(SHIPPED), "--preset", "bgu_spur_17_38", *files, "--json"]) == 0
+    recs = {Path(r["file"]).stem: r for r in json.loads(capsys.readouterr().out)["records"]}
+    assert sorted(recs) == sorted(GROUP)
+    for stem in ("s17_38_fault_missing_tooth", "s17_38_fault_tooth_breakage", "s17_38_fault_through_face",
+                 "s17_38_fault_tooth_destruction"):
+        assert recs[stem]["fault"] is True, (stem, recs[stem])
+    with np.load(files[5]) as z:
+        p = model.predict_proba(record_features(z["vertical"], 258_400.0, 40.0, 17, 38, dict(model.options)))[0]
+    np.testing.assert_allclose([recs["s17_38_fault_missing_tooth"]["probabilities"][c] for c in CLASSES], p,
+                               rtol=1e-9, atol=1e-12)

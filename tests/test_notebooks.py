@@ -78,6 +78,7 @@ CHECKS = {
     "04": lambda t: "STUDY TIME" in t and "largest DIN7 jump" in t,
     "05": lambda t: "khk:" in t and "phm09 simulated" in t,
     "06": lambda t: "geometry scan: 2 points" in t and "load ratios: max |rel error|" in t,
+    "09": lambda t: "fault / no fault right on" in t and "held-out accuracy" in t,
 }
 
 
