@@ -39,6 +39,7 @@ before this.
 """
 from __future__ import annotations
 
+import functools
 import math
 from typing import Optional
 
@@ -47,7 +48,7 @@ import numpy as np
 
 from . import _checks
 from . import signals as S
-from .diagnostics import difference_signal_jnp, envelope_jnp, indicators_of_tsa_jnp, kurtosis_jnp, tsa_jnp
+from .diagnostics import difference_signal_jnp, envelope_jnp, fm0_jnp, kurtosis_jnp, tsa_jnp
 
 __all__ = ["features", "feature_names", "feature_vector"]
 
@@ -114,6 +115,7 @@ def _resample(x, fs: float, shaft_rps: float, spr: int, t0: float, t1: float):
     return jnp.sum(xs * w, -2) if not isinstance(x, np.ndarray) else np.sum(xs * w, -2)
 
 
+@functools.lru_cache(maxsize=64)
 def _floor_sequence(spr: int, z: int) -> np.ndarray:
     """The fixed white sequence of the difference-signal floor: spr standard normal values
     (NumPy's PCG64, seed 0), the mesh harmonics and first sidebands removed as from d
@@ -121,7 +123,9 @@ def _floor_sequence(spr: int, z: int) -> np.ndarray:
     every record and machine of these spr and z."""
     g = np.random.default_rng(0).standard_normal(spr)
     g = np.asarray(difference_signal_jnp(jnp.asarray(g - g.mean()), z, None, 1))
-    return g / np.sqrt(np.mean(g**2))
+    g = g / np.sqrt(np.mean(g**2))
+    g.setflags(write=False)             # cached: shared by every call
+    return g
 
 
 def _tsa(xa, spr: int):
@@ -138,16 +142,13 @@ def _wheel(xa, spr: int, z: int, floor: float = 0.0) -> dict:
     sequence (`_floor_sequence`) before fm4, envelope kurtosis, residual and peak_tooth."""
     tsa = _tsa(xa, spr)
     tsa = tsa - jnp.mean(tsa, -1, keepdims=True)
-    ind = indicators_of_tsa_jnp(tsa, z, None, 1)
     rms_t = jnp.sqrt(jnp.mean(tsa**2, -1))
     d = difference_signal_jnp(tsa, z, None, 1)
     if floor > 0.0:
         d = d + floor * rms_t[..., None] * _floor_sequence(spr, z)
-        fm4, env_k = kurtosis_jnp(d), kurtosis_jnp(envelope_jnp(d))
-    else:
-        fm4, env_k = ind["fm4"], ind["envelope_kurtosis"]
     amp = jnp.abs(jnp.fft.rfft(tsa, axis=-1)) * 2.0 / spr
-    out = {"fm0": ind["fm0"], "fm4": fm4, "envelope_kurtosis": env_k,
+    # fm4 and the envelope kurtosis as `indicators_of_tsa_jnp` defines them, on d (floored)
+    out = {"fm0": fm0_jnp(tsa, z, None, 1), "fm4": kurtosis_jnp(d), "envelope_kurtosis": kurtosis_jnp(envelope_jnp(d)),
            "residual": jnp.sqrt(jnp.mean(d**2, -1)) / rms_t}
     for h in (1, 2, 3):
         a_h = amp[..., h * z]
