@@ -154,9 +154,9 @@ def test_the_floor_makes_identical_teeth_gaussian_and_keeps_a_missing_tooth():
 def test_numpy_and_jax_records_give_the_same_features():
     """A NumPy record takes the NumPy path wherever a shape depends on the record's length
     (no program compiled per length: docs/learning.md, memory); a JAX record the traced
-    path. The same AM tone with noise, floor 0.1: every feature equal to 1e-9 (achieved:
-    round-off, 1e-13)."""
+    path. The same AM tone with noise, floor 0.1: every feature equal to 1e-6 (achieved:
+    1e-13; the two paths sum in different orders, so only the cross-CPU floor is asserted)."""
     x = _am(0.3) + 0.01 * np.random.default_rng(4).standard_normal(T.size)
     a, b = features(x, FS, SP, ZP, ZG, floor=0.1), features(jnp.asarray(x), FS, SP, ZP, ZG, floor=0.1)
     for k in feature_names():
-        np.testing.assert_allclose(float(a[k]), float(b[k]), rtol=1e-9, atol=1e-9, err_msg=k)
+        np.testing.assert_allclose(float(a[k]), float(b[k]), rtol=1e-6, atol=1e-9, err_msg=k)
