@@ -76,7 +76,11 @@ def execute_notebook(path, fast: bool = True, fig_dir=None, cache_dir=None, time
         client = NotebookClient(nb, km=_kernel_manager(), timeout=timeout, allow_errors=False,
                                 resources={"metadata": {"path": str(Path(path).parent)}})
         t0 = time.perf_counter()
-        client.execute()
+        # cleanup_kc: shut the kernel down at the end. nbclient keeps a kernel alive when the
+        # KernelManager is passed in (owns_km is False), and the suite's kernels (0.3-1.3 GB each)
+        # then stayed alive until pytest exited: with three workers' 5-7 GB the OOM killer took a
+        # worker at 93-97 % of `make test-all` (dmesg, 2026-12-25).
+        client.execute(cleanup_kc=True)
         return nb, time.perf_counter() - t0
     finally:
         for k, v in old.items():

@@ -11,6 +11,7 @@ saves some recompilation.
 from __future__ import annotations
 
 import importlib.util
+import os
 import re
 import sys
 from pathlib import Path
@@ -51,7 +52,8 @@ def test_kernel_is_this_interpreter(tmp_path):
     import nbformat
 
     nb = nbformat.v4.new_notebook()
-    nb.cells = [nbformat.v4.new_code_cell("import os, sys; print(sys.executable); print(os.environ['GEARJAX_FAST'])")]
+    nb.cells = [nbformat.v4.new_code_cell("import os, sys; print(sys.executable); print(os.environ['GEARJAX_FAST']); "
+                                          "print(os.getpid())")]
     p = tmp_path / "k.ipynb"
     nbformat.write(nb, p)
     import jupytext
@@ -60,6 +62,9 @@ def test_kernel_is_this_interpreter(tmp_path):
     text = rp.notebook_text(out).split()
     assert Path(text[0]).resolve() == Path(sys.executable).resolve()
     assert text[1] == "1"
+    # the kernel is shut down and reaped when the notebook ends (leaked kernels once filled memory)
+    with pytest.raises(ProcessLookupError):
+        os.kill(int(text[2]), 0)
     del jupytext
 
 
