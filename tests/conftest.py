@@ -114,6 +114,49 @@ def pytest_configure(config):
         config.pluginmanager.register(TimingPlugin(config, Path(path).resolve()), "gearjax-timing")
 
 
+def _rss_mb() -> float:
+    """This process's resident memory (MB; Linux /proc, else 0)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def _malloc_trim() -> None:
+    """Give glibc's freed heap back to the system (no-op elsewhere)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+# A worker's memory between test modules. Freed memory stays in glibc's heap (a worker's RSS
+# only grows): `malloc_trim` at each module's end returns it and keeps every compiled program
+# (a probe: three spur Simulators 614 -> 460 MB, the program reused in 0.01 s). Past
+# GEARJAX_TEST_MAX_RSS_MB (default 5000) the worker also drops its compiled programs
+# (`jax.clear_caches`): three workers at 5-7 GB each and a notebook kernel are this machine's
+# 23 GB (the OOM killer took a worker at 93-97 % of `make test-all` while leaked kernels held
+# 6.8 GB more; studies/reproduce_paper.py now shuts them down).
+_MAX_RSS_MB = float(os.environ.get("GEARJAX_TEST_MAX_RSS_MB", "5000"))
+
+
+def pytest_runtest_teardown(item, nextitem):
+    if nextitem is not None and nextitem.module is item.module:
+        return
+    _malloc_trim()
+    if _rss_mb() > _MAX_RSS_MB:
+        import gc
+
+        import jax
+
+        jax.clear_caches()
+        gc.collect()
+        _malloc_trim()
+
+
 def pytest_sessionstart(session):
     if os.environ.get("CI", "").lower() == "true" and not PHM09.is_dir():
         raise pytest.UsageError(f"CI=true but the PHM09 data {PHM09} is absent (../shared is required in CI)")
