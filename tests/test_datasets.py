@@ -473,3 +473,29 @@ def test_resume_complete_store_is_noop(ref, spec_path, capsys):
     assert rc == 0 and s["complete"] and s["samples_written_now"] == 0 and s["invalid"] == 2
     assert s["samples_resumed"] == 32 and s["kept_draw_seconds_per_s"] is None
     assert _leftovers(out) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs Linux CPU affinity and two cores")
+def test_local_workers_are_pinned_one_per_core():
+    """With as many local workers as cores, worker i runs every thread on core i mod cores
+    (runner._pin_worker; with XLA's intra-op threads off, benchmarks/bench_runner.py: khk
+    1 024 x 1 s on 2 workers 26.5 -> 38.3 kept draw-s/s). Run in a child process, which it
+    pins (a thread started before the call is moved too)."""
+    code = textwrap.dedent("""
+        import json, os, threading, time, types
+        from gearjax.datasets.runner import _cores, _pin_worker
+        ev = threading.Event()
+        seen = {}
+        def other():
+            ev.wait(); seen["thread"] = sorted(os.sched_getaffinity(0))
+        t = threading.Thread(target=other); t.start(); time.sleep(0.05)
+        _pin_worker(types.SimpleNamespace(name=3))
+        ev.set(); t.join()
+        c = _cores()
+        print(json.dumps([sorted(os.sched_getaffinity(0)), seen["thread"], c[3 % len(c)]]))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    main_cores, thread_cores, want = json.loads(p.stdout)
+    assert main_cores == [want] and thread_cores == [want]

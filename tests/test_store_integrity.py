@@ -104,7 +104,7 @@ def _repaired(capsys, store, pristine, truth, restored):
         assert k.startswith(".gearjax/done/") or k == ".gearjax/manifest.json", k
         a, b = json.loads(got[k]), json.loads(want[k])
         if k.startswith(".gearjax/done/"):             # ...and only in their times and pid
-            drop = ("task_s", "setup_s", "sim_s", "compile_s", "pid")
+            drop = ("task_s", "setup_s", "sim_s", "compile_s", "pid", "started_unix_s", "simulated_unix_s")
             assert {x: v for x, v in a.items() if x not in drop} == {x: v for x, v in b.items() if x not in drop}
     _same(_read(store), truth)
     assert _verify(capsys, store)[0] == 0

@@ -151,9 +151,10 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
         out[lanes[keep] - idx[0]] = y[keep]
     out[np.isin(idx, spec.force_invalid_samples)] = np.nan
     out = LN.apply_chain(spec, out, lab)
-    with np.errstate(invalid="ignore"):
-        peak = np.max(np.abs(np.nan_to_num(out, nan=np.inf)), axis=(1, 2))
-    valid = np.all(np.isfinite(out), axis=(1, 2)) & (peak <= spec.max_abs)
+    # |x| <= max_abs everywhere, NaN and inf included (max / min propagate NaN): two passes
+    # over the chunk, no temporaries (was five, 9 % of a khk chunk's time)
+    peak = np.maximum(np.max(out, axis=(1, 2)), -np.min(out, axis=(1, 2)))
+    valid = np.isfinite(peak) & (peak <= spec.max_abs)
     out[~valid] = np.nan
     return out, valid
 
@@ -222,8 +223,10 @@ def _segments(spec: DatasetSpec, a: int, b: int) -> list:
 
 def run_chunk(store: str, spec_json: str, k: int, a: int, b: int) -> dict:
     """Task: simulate chunk k = samples [a, b), write its region, then its marker.
-    The marker records task_s, setup_s (Simulator builds), sim_s and compile_s."""
-    t0 = time.perf_counter()
+    The marker records task_s, setup_s (Simulator builds), sim_s and compile_s, and the
+    wall-clock (Unix) seconds when the task started and when its simulation ended (for the
+    steady throughput across processes: benchmarks/bench_runner.py)."""
+    t0, wall0 = time.perf_counter(), time.time()
     spec = DatasetSpec.from_dict(json.loads(spec_json))
     segs = _segments(spec, a, b)
     for s, _ in segs:
@@ -237,7 +240,7 @@ def run_chunk(store: str, spec_json: str, k: int, a: int, b: int) -> dict:
     y = np.concatenate([p[0] for p in parts]).astype(np.float32)
     v = np.concatenate([p[1] for p in parts])
     return S.write_chunk(store, k, a, b, y, v, task_s=t2 - t0, setup_s=t1 - t0, sim_s=t2 - t1,
-                         compile_s=clock.seconds)
+                         compile_s=clock.seconds, started_unix_s=wall0, simulated_unix_s=wall0 + (t2 - t0))
 
 
 # ====================================================================== sizes
@@ -327,9 +330,15 @@ class _Executor:
                 raise ValueError(f"--scheduler {self.scheduler}: cannot connect ({type(e).__name__}: "
                                  f"{str(e).splitlines()[0] if str(e) else 'no reply'})") from None
         else:
+            # as many workers as cores or more: each worker on one core, XLA's intra-op threads
+            # off (threads of two processes on two cores thrash; benchmarks/bench_runner.py)
+            pin = self.workers >= len(_cores())
+            env = {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()} if pin else {}
             self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, memory_limit=0)
+                                        dashboard_address=None, memory_limit=0, env=env)
             self.client = Client(self.cluster)
+            if pin:
+                self.client.run(_pin_worker)
 
     def map(self, tasks: list) -> Iterator[dict]:
         if not (self.workers or self.scheduler):
@@ -350,6 +359,23 @@ class _Executor:
             self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+
+def _cores() -> list:
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
+
+
+def _pin_worker(dask_worker=None) -> None:
+    """Pin every thread of this local Dask worker to core (worker name mod cores)."""
+    if not hasattr(os, "sched_setaffinity") or dask_worker is None:
+        return
+    cores = _cores()
+    core = {cores[int(dask_worker.name) % len(cores)]}
+    for tid in os.listdir("/proc/self/task") if os.path.isdir("/proc/self/task") else [0]:
+        try:
+            os.sched_setaffinity(int(tid), core)
+        except OSError:
+            pass
 
 
 @contextlib.contextmanager
