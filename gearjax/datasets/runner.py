@@ -152,7 +152,7 @@ def simulate_samples(spec: DatasetSpec, indices: Sequence[int]) -> tuple:
     out[np.isin(idx, spec.force_invalid_samples)] = np.nan
     out = LN.apply_chain(spec, out, lab)
     # |x| <= max_abs everywhere, NaN and inf included (max / min propagate NaN): two passes
-    # over the chunk, no temporaries (was five, 9 % of a khk chunk's time)
+    # over the chunk, no temporaries (nan_to_num, abs, isfinite and two reductions before)
     peak = np.maximum(np.max(out, axis=(1, 2)), -np.min(out, axis=(1, 2)))
     valid = np.isfinite(peak) & (peak <= spec.max_abs)
     out[~valid] = np.nan
