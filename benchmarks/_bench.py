@@ -49,3 +49,20 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
+
+
+def release(procs, word: str = "go") -> None:
+    """Send `word` to every child's stdin at once (the benches' release of timed calls)."""
+    for p in procs:
+        p.stdin.write(word + "\n")
+        p.stdin.flush()
+
+
+def close_children(procs) -> None:
+    """Close the children's stdin (their loop's end) and wait for them."""
+    for p in procs:
+        try:
+            p.stdin.close()
+        except OSError:
+            pass
+        p.wait()

@@ -54,7 +54,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gearjax  # noqa: E402,F401
-from _bench import block, machine  # noqa: E402
+from _bench import block, close_children, machine, release  # noqa: E402
 from gearjax.dynamics.modal import ModalSolver, excitation_has_jumps as _has_jumps  # noqa: E402
 from gearjax.dynamics.ode import PeriodicForce  # noqa: E402
 from gearjax.dynamics.simulate import Simulator  # noqa: E402
@@ -234,18 +234,11 @@ def in_processes(kind, n, repeats, argv):
         walls = []
         for _ in range(repeats):
             t0 = time.perf_counter()
-            for p in procs:
-                p.stdin.write("go\n")
-                p.stdin.flush()
+            release(procs)
             wait("done")
             walls.append(time.perf_counter() - t0)
     finally:
-        for p in procs:
-            try:
-                p.stdin.close()
-            except OSError:
-                pass
-            p.wait()
+        close_children(procs)
     steady = float(np.median(walls))
     return first + steady, steady, fields
 

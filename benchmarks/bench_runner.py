@@ -38,6 +38,9 @@ if _CHILD:                       # one core, XLA's intra-op threads off (before 
         os.sched_setaffinity(0, {cores[int(_CHILD.split(":")[0]) % len(cores)]})
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _bench import close_children, release  # noqa: E402
+
 SPEC = """
 presets = ["khk"]
 speeds_rps = {{dist = "uniform", low = 30.0, high = 50.0}}
@@ -101,9 +104,7 @@ def bare(a, n):
             if p.stdout.readline().strip() != "ready":
                 raise RuntimeError(f"bench_runner child failed (exit {p.poll()})")
         t0 = time.perf_counter()
-        for p in procs:
-            p.stdin.write("go\n")
-            p.stdin.flush()
+        release(procs)
         samples = 0
         for p in procs:
             line = p.stdout.readline().split()
@@ -112,12 +113,7 @@ def bare(a, n):
             samples += int(line[2])
         return time.perf_counter() - t0, samples
     finally:
-        for p in procs:
-            try:
-                p.stdin.close()
-            except OSError:
-                pass
-            p.wait()
+        close_children(procs)
 
 
 def runner(a, n):
