@@ -362,18 +362,24 @@ class _Executor:
 
 
 def _cores() -> list:
-    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else list(range(os.cpu_count() or 1))
+    """The cores this process may run on (all of them where the OS has no affinity call)."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:
+        return list(range(os.cpu_count() or 1))
 
 
 def _pin_worker(dask_worker=None) -> None:
-    """Pin every thread of this local Dask worker to core (worker name mod cores)."""
-    if not hasattr(os, "sched_setaffinity") or dask_worker is None:
+    """Pin every thread of this local Dask worker to core (worker name mod cores); a no-op
+    where the OS has no affinity call."""
+    setaffinity = getattr(os, "sched_setaffinity", None)
+    if setaffinity is None or dask_worker is None:
         return
     cores = _cores()
     core = {cores[int(dask_worker.name) % len(cores)]}
     for tid in os.listdir("/proc/self/task") if os.path.isdir("/proc/self/task") else [0]:
         try:
-            os.sched_setaffinity(int(tid), core)
+            setaffinity(int(tid), core)
         except OSError:
             pass
 
