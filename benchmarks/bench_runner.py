@@ -134,11 +134,13 @@ def runner(a, n):
     for r in recs:
         first.setdefault(r["pid"], r["chunk"])
     later = [r for r in recs if r["chunk"] != first[r["pid"]]]
-    span = max(r["simulated_unix_s"] for r in later) - min(r["started_unix_s"] for r in later)
-    steady = sum(r["stop"] - r["start"] for r in later) * spec.duration_s / span
+    steady = None                      # no chunk after each worker's first: no steady rate
+    if later:
+        span = max(r["simulated_unix_s"] for r in later) - min(r["started_unix_s"] for r in later)
+        steady = round(sum(r["stop"] - r["start"] for r in later) * spec.duration_s / span, 2)
     return {"wall_s": round(wall, 1), "setup_and_compile_s": round(s["setup_and_compile_s"], 1),
             "chunk_size": s.get("chunk_size"), "chunks": len(recs),
-            "kept_draw_s_per_s": round(s["kept_draw_seconds_per_s"], 2), "steady_kept_draw_s_per_s": round(steady, 2)}
+            "kept_draw_s_per_s": round(s["kept_draw_seconds_per_s"], 2), "steady_kept_draw_s_per_s": steady}
 
 
 def main():
@@ -164,12 +166,13 @@ def main():
     doc = {"benchmark": "bench_runner", "preset": "khk", "grade": 7, "faults": a.faults, "samples": a.samples, "duration_s": a.duration,
            "fs_hz": a.fs, "vmap_width": a.vmap_width, "workers": a.workers, "bare": b, "runner": r,
            "ratio": round(r["kept_draw_s_per_s"] / b["kept_draw_s_per_s"], 3),
-           "steady_ratio": round(r["steady_kept_draw_s_per_s"] / b["kept_draw_s_per_s"], 3)}
+           "steady_ratio": (None if r["steady_kept_draw_s_per_s"] is None
+                            else round(r["steady_kept_draw_s_per_s"] / b["kept_draw_s_per_s"], 3))}
     print(f"{'row':>8} {'kept draw-s/s':>14} {'steady':>8} {'wall s':>7} {'set-up+compile s':>17}", file=sys.stderr)
     print(f"{'bare':>8} {b['kept_draw_s_per_s']:>14.2f} {'':>8} {b['wall_s']:>7} {'(excluded)':>17}", file=sys.stderr)
-    print(f"{'runner':>8} {r['kept_draw_s_per_s']:>14.2f} {r['steady_kept_draw_s_per_s']:>8.2f} {r['wall_s']:>7} "
+    print(f"{'runner':>8} {r['kept_draw_s_per_s']:>14.2f} {r['steady_kept_draw_s_per_s']!s:>8} {r['wall_s']:>7} "
           f"{r['setup_and_compile_s']:>17}", file=sys.stderr)
-    print(f"runner / bare: {doc['ratio']:.3f} (steady {doc['steady_ratio']:.3f})", file=sys.stderr)
+    print(f"runner / bare: {doc['ratio']:.3f} (steady {doc['steady_ratio']})", file=sys.stderr)
     print(json.dumps(doc, indent=None if not a.json else 1))
 
 
