@@ -42,11 +42,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # a child of --processes: one core, XLA's intra-op threads off (set before JAX starts)
 _CHILD = os.environ.get("GEARJAX_BENCH_CHILD")
 if _CHILD:
-    _core = int(_CHILD.split(":")[1])
-    if hasattr(os, "sched_setaffinity"):
-        cores = sorted(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cores[_core % len(cores)]})
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+    from _pin import pin_to_core
+
+    pin_to_core(int(_CHILD.split(":")[1]))
 
 import equinox as eqx  # noqa: E402
 import jax  # noqa: E402

@@ -31,14 +31,13 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _pin import pin_to_core  # noqa: E402
+
 _CHILD = os.environ.get("GEARJAX_BENCH_RUNNER_CHILD")
 if _CHILD:                       # one core, XLA's intra-op threads off (before JAX starts)
-    if hasattr(os, "sched_setaffinity"):
-        cores = sorted(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {cores[int(_CHILD.split(":")[0]) % len(cores)]})
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
+    pin_to_core(int(_CHILD.split(":")[0]))
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _bench import close_children, release  # noqa: E402
 
 SPEC = """
