@@ -17,7 +17,11 @@ modal method, vmap width 64.
   its steady rate from the chunk markers' wall-clock stamps (the chunks after each
   worker's first: kept seconds over the span from their first start to their last end).
 
-    python benchmarks/bench_runner.py [--samples 1024] [--faults spall|none] [--workers 2] [--vmap-width 64] [--duration 1] [--json]
+    python benchmarks/bench_runner.py [--samples 1024] [--faults spall|none] [--workers 2] [--vmap-width 64] [--duration 1]
+        [--repeats 1] [--json]
+
+With --repeats N the pairs run alternated and the median run of each is reported (each
+run's figures are in the JSON): the machine's speed drifts by several % within minutes.
 """
 from __future__ import annotations
 
@@ -142,6 +146,11 @@ def runner(a, n):
             "kept_draw_s_per_s": round(s["kept_draw_seconds_per_s"], 2), "steady_kept_draw_s_per_s": steady}
 
 
+def _median(rows: list) -> dict:
+    """The run whose kept draw-s/s is the median (the lower middle one for an even count)."""
+    return sorted(rows, key=lambda r: r["kept_draw_s_per_s"])[(len(rows) - 1) // 2]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1024, help="samples (with --faults spall: half healthy, half spall)")
@@ -151,6 +160,7 @@ def main():
     ap.add_argument("--vmap-width", type=int, default=64)
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--fs", type=float, default=50_000.0)
+    ap.add_argument("--repeats", type=int, default=1, help="bare/runner pairs, alternated; medians reported")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
     if _CHILD:
@@ -159,19 +169,26 @@ def main():
     if a.samples % (groups * a.vmap_width):
         raise SystemExit(f"--samples {a.samples}: must be a multiple of {groups} x --vmap-width "
                          f"({groups * a.vmap_width})")
-    wall, samples = bare(a, a.workers)
-    b = {"wall_s": round(wall, 2), "samples": samples, "kept_draw_s_per_s": round(samples * a.duration / wall, 2)}
-    r = runner(a, a.workers)
+    bares, runs = [], []
+    for _ in range(a.repeats):          # alternated, so that a drift of the machine hits both
+        wall, samples = bare(a, a.workers)
+        bares.append({"wall_s": round(wall, 2), "samples": samples,
+                      "kept_draw_s_per_s": round(samples * a.duration / wall, 2)})
+        runs.append(runner(a, a.workers))
+    b, r = _median(bares), _median(runs)
     doc = {"benchmark": "bench_runner", "preset": "khk", "grade": 7, "faults": a.faults, "samples": a.samples, "duration_s": a.duration,
-           "fs_hz": a.fs, "vmap_width": a.vmap_width, "workers": a.workers, "bare": b, "runner": r,
+           "fs_hz": a.fs, "vmap_width": a.vmap_width, "workers": a.workers, "repeats": a.repeats,
+           "bare": b, "runner": r, "bare_runs": bares, "runner_runs": runs,
            "ratio": round(r["kept_draw_s_per_s"] / b["kept_draw_s_per_s"], 3),
+           "pair_ratios": [round(x["kept_draw_s_per_s"] / y["kept_draw_s_per_s"], 3) for x, y in zip(runs, bares)],
            "steady_ratio": (None if r["steady_kept_draw_s_per_s"] is None
                             else round(r["steady_kept_draw_s_per_s"] / b["kept_draw_s_per_s"], 3))}
     print(f"{'row':>8} {'kept draw-s/s':>14} {'steady':>8} {'wall s':>7} {'set-up+compile s':>17}", file=sys.stderr)
     print(f"{'bare':>8} {b['kept_draw_s_per_s']:>14.2f} {'':>8} {b['wall_s']:>7} {'(excluded)':>17}", file=sys.stderr)
     print(f"{'runner':>8} {r['kept_draw_s_per_s']:>14.2f} {r['steady_kept_draw_s_per_s']!s:>8} {r['wall_s']:>7} "
           f"{r['setup_and_compile_s']:>17}", file=sys.stderr)
-    print(f"runner / bare: {doc['ratio']:.3f} (steady {doc['steady_ratio']})", file=sys.stderr)
+    print(f"runner / bare: {doc['ratio']:.3f} (steady {doc['steady_ratio']}); each pair: {doc['pair_ratios']}",
+          file=sys.stderr)
     print(json.dumps(doc, indent=None if not a.json else 1))
 
 

@@ -233,11 +233,14 @@ def run_chunk(store: str, spec_json: str, k: int, a: int, b: int) -> dict:
         lab = spec.labels([s])
         e = spec.faults[int(lab["fault"][0])] if spec.faults is not None else None
         _simulator(spec, lab["preset"][0], None if e is None or e.healthy else e.fault(), spec.geometry_of(s))
+    S.open_for_writes(store)          # the store's imports and zarr's I/O loop: set-up too
     t1 = time.perf_counter()
     with _CompileClock() as clock:
         parts = [simulate_samples(spec, range(s, e)) for s, e in segs]
     t2 = time.perf_counter()
-    y = np.concatenate([p[0] for p in parts]).astype(np.float32)
+    y = np.empty((b - a,) + parts[0][0].shape[1:], np.float32)     # one pass: float64 -> float32
+    for (s, e), p in zip(segs, parts):
+        y[s - a:e - a] = p[0]
     v = np.concatenate([p[1] for p in parts])
     return S.write_chunk(store, k, a, b, y, v, task_s=t2 - t0, setup_s=t1 - t0, sim_s=t2 - t1,
                          compile_s=clock.seconds, started_unix_s=wall0, simulated_unix_s=wall0 + (t2 - t0))
@@ -334,8 +337,12 @@ class _Executor:
             # off (threads of two processes on two cores thrash; benchmarks/bench_runner.py)
             pin = self.workers >= len(_cores())
             env = {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()} if pin else {}
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, memory_limit=0, env=env)
+            # no statistical profiler (a stack sample every 10 ms) or GIL monitor in the workers:
+            # they take the core from the simulation (benchmarks/bench_runner.py)
+            with dask.config.set({"distributed.worker.profile.enabled": False,
+                                  "distributed.admin.system-monitor.gil.enabled": False}):
+                self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, memory_limit=0, env=env)
             self.client = Client(self.cluster)
             if pin:
                 self.client.run(_pin_worker)

@@ -36,10 +36,10 @@ from ._layout import (MANIFEST, META_DIR, STATUS_ATTR, chunk_bounds, is_complete
                       store_info)
 from ._lock import _publish, create_store, locked, remove_dead_leftovers  # noqa: F401
 from ._manifest import is_scratch, manifest_problems, unreadable_array, write_manifest
-from ._markers import StoreView, chunk_files, drop_marker, markers, write_chunk
+from ._markers import StoreView, chunk_files, drop_marker, markers, open_for_writes, write_chunk
 from ._repair import check_store, finalize, repair_refusal, restore_from_spec
 
-__all__ = ["META_DIR", "STATUS_ATTR", "store_info", "create_store", "chunk_bounds", "write_chunk", "markers",
+__all__ = ["META_DIR", "STATUS_ATTR", "store_info", "create_store", "chunk_bounds", "write_chunk", "open_for_writes", "markers",
            "drop_marker", "StoreView", "chunk_files", "finalize", "mark_incomplete", "locked",
            "remove_dead_leftovers", "store_bytes", "is_complete", "MANIFEST", "is_scratch", "write_manifest",
            "manifest_problems", "unreadable_array", "check_store", "repair_refusal", "restore_from_spec"]

@@ -140,7 +140,9 @@ def _write_skeleton(spec: DatasetSpec, chunk: int, path: Path, version: Optional
     """Write the zarr part of a store determined by the spec (every `zarr.json`, the
     labels and coordinates; no signals or flags) at `path`; status: `_set_status`'s."""
     n, nch, T = spec.n_samples, len(spec.channels), spec.n_time
-    enc = {"signals": {"chunks": (chunk, nch, T)}, "valid": {"chunks": (chunk,)}}
+    # signals uncompressed: float32 vibration with sensor noise compresses to 0.93 under
+    # zarr's default zstd, at 2.7x the write and 5x the read time (docs/datasets.md)
+    enc = {"signals": {"chunks": (chunk, nch, T), "compressors": None}, "valid": {"chunks": (chunk,)}}
     enc.update({c: {"chunks": (n,)} for c in _LABELS + tuple(k for k in spec.labels([0]) if k not in _LABELS)})
     with quiet():
         _dataset(spec, chunk, version).to_zarr(path, mode="w-", compute=False, zarr_format=3, encoding=enc,

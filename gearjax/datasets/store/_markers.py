@@ -43,6 +43,23 @@ def _file_sha(path: Path) -> Optional[str]:
     return h.hexdigest()
 
 
+_WARM: set = set()
+
+
+def open_for_writes(store) -> None:
+    """Import the writers and open the store once per process (zarr starts its I/O loop),
+    so that a worker's first `write_chunk` costs what the others do."""
+    key = str(Path(store).resolve())
+    if key in _WARM:
+        return
+    import xarray  # noqa: F401
+    import zarr
+
+    with quiet():
+        zarr.open_group(key, mode="r+")
+    _WARM.add(key)
+
+
 def write_chunk(store, k: int, a: int, b: int, signals: np.ndarray, valid: np.ndarray, **extra) -> dict:
     """Write chunk k = samples [a, b) (float32 signals, bool flags) by region, then its
     marker with the checksums and file sizes; returns the marker record."""
