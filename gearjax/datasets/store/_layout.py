@@ -139,10 +139,13 @@ def _label_attrs(name: str) -> dict:
 def _write_skeleton(spec: DatasetSpec, chunk: int, path: Path, version: Optional[str] = None, **status) -> None:
     """Write the zarr part of a store determined by the spec (every `zarr.json`, the
     labels and coordinates; no signals or flags) at `path`; status: `_set_status`'s."""
+    from zarr.codecs import ZstdCodec
+
     n, nch, T = spec.n_samples, len(spec.channels), spec.n_time
-    # signals uncompressed: float32 vibration with sensor noise compresses to 0.93 under
-    # zarr's default zstd, at 2.7x the write and 5x the read time (docs/datasets.md)
-    enc = {"signals": {"chunks": (chunk, nch, T), "compressors": None}, "valid": {"chunks": (chunk,)}}
+    # signals: zstd's fast mode (level -1): a fixed-speed run repeats itself and still packs
+    # to 0.18 (zarr's default level: 0.16); random speeds do not pack (1.00 against 0.93), at
+    # a fifth of the default's encoding time (docs/datasets.md, "Store layout")
+    enc = {"signals": {"chunks": (chunk, nch, T), "compressors": [ZstdCodec(level=-1)]}, "valid": {"chunks": (chunk,)}}
     enc.update({c: {"chunks": (n,)} for c in _LABELS + tuple(k for k in spec.labels([0]) if k not in _LABELS)})
     with quiet():
         _dataset(spec, chunk, version).to_zarr(path, mode="w-", compute=False, zarr_format=3, encoding=enc,
