@@ -205,7 +205,8 @@ def test_classify_the_groups_records(tmp_path, capsys):
     tooth's contact (missing, breakage with tip loss, through-face cut, destruction:
     record kurtosis 58-166 in the 16-order band, against 3.7-7.2 for the training's
     healthy draws, 10th-90th percentile) are faults. (The records without a tooth fault are
-    not asserted: the model calls four of the five a crack, docs/learning.md says why.)"""
+    not asserted: the model calls four of the five faults, three of them a crack; docs/learning.md
+    says why.)"""
     model = FaultClassifier.load(SHIPPED)
     files = []
     for stem in GROUP:
